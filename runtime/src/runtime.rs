@@ -1,0 +1,175 @@
+//! [`Runtime`]: weights validated once at load, then an infallible `step`.
+
+use egodrive_shared::dims::ACTION_DIM;
+use egodrive_shared::{
+    CameraModel, Command, CommandHeader, MESSAGE_VERSION, Observation, PolicyOutput, SafetyLimits, SafetyReport,
+    TrajectoryConfig, WeightError, WeightFile,
+};
+
+use crate::policy::{Policy, Scratch};
+use crate::safety::{Outcome, SafetyCage};
+
+/// ½·ln(2π), the Gaussian log-density's constant.
+const HALF_LN_TAU: f32 = 0.918_938_5;
+
+/// Everything the runtime is configured with besides its weights.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RuntimeConfig {
+    /// Action scaling and knot timing.
+    pub trajectory: TrajectoryConfig,
+    /// Safety-cage limits.
+    pub limits: SafetyLimits,
+    /// Camera model of incoming images.
+    pub camera: CameraModel,
+}
+
+/// How the action is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// The policy's mean (deployment).
+    Deterministic,
+    /// mean + σ·ε with the caller's standard-normal draws ε (training): the runtime stays
+    /// pure and replayable.
+    Sampled([f32; ACTION_DIM]),
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// The policy's trajectory went out untouched.
+    Nominal,
+    /// A safety rule changed the trajectory (see the command's report).
+    Intervened,
+    /// The minimum-risk manoeuvre went out.
+    MinimumRisk,
+}
+
+/// Why the runtime could not be created.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoadError {
+    /// The weight file was refused.
+    Weights(WeightError),
+    /// The trajectory config has a non-finite or non-positive value.
+    TrajectoryConfig,
+    /// The safety limits have a non-finite or non-positive value.
+    SafetyLimits,
+    /// The camera model is not usable (non-finite, or field of view outside (0, π)).
+    Camera,
+}
+
+impl From<WeightError> for LoadError {
+    fn from(e: WeightError) -> Self {
+        LoadError::Weights(e)
+    }
+}
+
+impl core::fmt::Display for LoadError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LoadError::Weights(e) => write!(f, "{e}"),
+            LoadError::TrajectoryConfig => write!(f, "trajectory config has a non-finite or non-positive value"),
+            LoadError::SafetyLimits => write!(f, "safety limits have a non-finite or non-positive value"),
+            LoadError::Camera => write!(f, "camera model is not usable"),
+        }
+    }
+}
+
+/// The deployed policy: network, trajectory expansion and safety cage, with all memory
+/// inside the struct. Create once (weights validated), then [`Runtime::step`] every decision.
+#[derive(Clone)]
+pub struct Runtime<'w> {
+    policy: Policy<'w>,
+    cage: SafetyCage,
+    scratch: Scratch,
+    policy_id: u32,
+}
+
+impl core::fmt::Debug for Runtime<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Runtime")
+            .field("policy", &self.policy)
+            .field("policy_id", &self.policy_id)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'w> Runtime<'w> {
+    /// Validates `weights` (which must start 16-byte aligned) and `config`, and borrows the
+    /// tensors in place.
+    pub fn new(weights: &'w [u8], config: RuntimeConfig) -> Result<Self, LoadError> {
+        if !config.trajectory.is_valid() {
+            return Err(LoadError::TrajectoryConfig);
+        }
+        if !config.limits.is_valid() {
+            return Err(LoadError::SafetyLimits);
+        }
+        let c = &config.camera;
+        let camera_ok = [c.hfov, c.height, c.pitch, c.forward_offset].iter().all(|v| v.is_finite())
+            && c.hfov > 0.0
+            && c.hfov < core::f32::consts::PI
+            && c.height > 0.0;
+        if !camera_ok {
+            return Err(LoadError::Camera);
+        }
+        let file = WeightFile::parse(weights)?;
+        log::debug!("egodrive runtime: loaded policy {:#010x}", file.crc());
+        Ok(Self {
+            policy: Policy::new(&file),
+            cage: SafetyCage { limits: config.limits, camera: config.camera, trajectory: config.trajectory },
+            scratch: Scratch::new(),
+            policy_id: file.crc(),
+        })
+    }
+
+    /// The CRC-32 of the loaded weight file.
+    pub fn policy_id(&self) -> u32 {
+        self.policy_id
+    }
+
+    /// The safety cage in use.
+    pub fn cage(&self) -> &SafetyCage {
+        &self.cage
+    }
+
+    /// One decision: validate the observation, run the policy, expand the trajectory and
+    /// apply the safety cage. Never fails and never panics; bad input yields the
+    /// minimum-risk manoeuvre. `now_ns` is the caller's clock, on the observation's clock.
+    pub fn step(&mut self, obs: &Observation, mode: Mode, now_ns: u64, cmd: &mut Command) -> Status {
+        cmd.header = CommandHeader {
+            version: MESSAGE_VERSION,
+            agent: obs.header.agent,
+            sequence: obs.header.sequence,
+            timestamp_ns: obs.header.timestamp_ns,
+            policy_id: self.policy_id,
+            reserved: 0,
+        };
+        cmd.safety = SafetyReport::default();
+        cmd.policy = PolicyOutput::default();
+        if let Err(rule) = self.cage.check_input(obs, now_ns) {
+            let (traj, _) = self.cage.fallback(rule, &obs.ego, &mut cmd.safety);
+            cmd.trajectory = traj;
+            return Status::MinimumRisk;
+        }
+        let fwd = self.policy.forward(&obs.image, &mut self.scratch);
+        let noise = match mode {
+            Mode::Deterministic => [0.0; ACTION_DIM],
+            Mode::Sampled(eps) => eps,
+        };
+        let p = &mut cmd.policy;
+        p.mean = fwd.mean;
+        p.log_std = fwd.log_std;
+        p.value = fwd.value;
+        for i in 0..ACTION_DIM {
+            let (eps, log_std) = (noise[i], fwd.log_std[i]);
+            p.raw_action[i] = fwd.mean[i] + libm::expf(log_std) * eps;
+            p.log_prob[i] = -0.5 * eps * eps - log_std - HALF_LN_TAU;
+        }
+        let (traj, outcome) = self.cage.apply(&p.raw_action, obs, &mut cmd.safety);
+        cmd.trajectory = traj;
+        match outcome {
+            Outcome::Nominal => Status::Nominal,
+            Outcome::Intervened => Status::Intervened,
+            Outcome::MinimumRisk => Status::MinimumRisk,
+        }
+    }
+}

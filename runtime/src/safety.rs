@@ -1,0 +1,285 @@
+//! The safety cage (DESIGN §4): rules independent of the network, applied in order.
+//!
+//! 1. input validity — version, dimensions, finite and plausible ego state, age;
+//! 2. action — finite, clamped into [−1, 1];
+//! 3. trajectory limits — speed, acceleration, jerk, curvature, lateral acceleration v²κ,
+//!    heading change; a violating plan is blended toward straight-ahead-at-current-speed
+//!    (bisection on the share kept, bounded), and verified;
+//! 4. corridor — the path must stay on drivable pixels within stopping distance;
+//! 5. obstacles — obstacle pixels across the front bumper along the path, within stopping
+//!    distance or the TTC threshold, make the cage brake to stop before them;
+//! 6. minimum-risk manoeuvre — a controlled stop along the current arc, when the input is
+//!    stale or invalid, the action is not finite, or no repair satisfies the limits.
+//!
+//! Every rule that acts sets its [`SafetyRule`] flag. The invariant, tested over random and
+//! adversarial inputs: every output satisfies every limit, or is the minimum-risk manoeuvre.
+
+use egodrive_shared::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH};
+use egodrive_shared::{
+    CameraModel, Class, EgoState, MESSAGE_VERSION, Observation, SafetyFlags, SafetyLimits, SafetyReport, SafetyRule,
+    SegmentationImage, Trajectory, TrajectoryConfig,
+};
+
+use crate::speed::{BrakingProfile, SpeedProfile};
+use crate::spline::Path;
+use crate::trajectory::{Knots, Plan, point_dt};
+
+/// Bisection steps of the limit repair.
+const REPAIR_STEPS: usize = 6;
+/// Largest plausible ego speed, m/s; beyond it the input is invalid.
+const MAX_PLAUSIBLE_SPEED: f32 = 100.0;
+/// Largest plausible |acceleration|, m/s².
+const MAX_PLAUSIBLE_ACCEL: f32 = 50.0;
+/// Largest plausible |yaw rate|, rad/s.
+const MAX_PLAUSIBLE_YAW_RATE: f32 = 10.0;
+/// Largest plausible |steering angle|, rad.
+const MAX_PLAUSIBLE_STEERING: f32 = 2.0;
+/// Tolerance of the limit checks for float rounding.
+const SLACK: f32 = 1e-3;
+
+/// The cage's configuration: limits, the camera it reads pixels through, and the scaling
+/// of the policy's action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyCage {
+    /// Limits.
+    pub limits: SafetyLimits,
+    /// Camera model of the observation's image.
+    pub camera: CameraModel,
+    /// Action scaling and knot timing.
+    pub trajectory: TrajectoryConfig,
+}
+
+/// How a trajectory was produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// The policy's plan, untouched.
+    Nominal,
+    /// The policy's plan, repaired or braked by a rule.
+    Intervened,
+    /// The minimum-risk manoeuvre.
+    MinimumRisk,
+}
+
+impl SafetyCage {
+    /// Rule 1: the observation's validity and age at `now_ns`.
+    pub fn check_input(&self, obs: &Observation, now_ns: u64) -> Result<(), SafetyRule> {
+        let h = &obs.header;
+        if h.version != MESSAGE_VERSION
+            || h.height as usize != IMAGE_HEIGHT
+            || h.width as usize != IMAGE_WIDTH
+            || h.channels as usize != IMAGE_CHANNELS
+        {
+            return Err(SafetyRule::InputInvalid);
+        }
+        let e = &obs.ego;
+        let plausible = |v: f32, max: f32| v.is_finite() && libm::fabsf(v) <= max;
+        if !(plausible(e.speed, MAX_PLAUSIBLE_SPEED)
+            && plausible(e.accel, MAX_PLAUSIBLE_ACCEL)
+            && plausible(e.yaw_rate, MAX_PLAUSIBLE_YAW_RATE)
+            && plausible(e.steering, MAX_PLAUSIBLE_STEERING))
+        {
+            return Err(SafetyRule::InputInvalid);
+        }
+        let max_age_ns = (self.limits.max_observation_age as f64 * 1e9) as u64;
+        for stamp in [h.timestamp_ns, e.timestamp_ns] {
+            // From the future or too old: either way not a picture of now.
+            if stamp > now_ns || now_ns - stamp > max_age_ns {
+                return Err(SafetyRule::InputStale);
+            }
+        }
+        Ok(())
+    }
+
+    /// Rule 3's check: the limits `traj` violates, starting from `v0`.
+    pub fn limit_violations(&self, traj: &Trajectory, v0: f32) -> SafetyFlags {
+        let l = &self.limits;
+        let mut flags = SafetyFlags::NONE;
+        let heading0 = traj.points[0].heading;
+        for p in &traj.points {
+            if !p.is_finite() {
+                flags.insert(SafetyRule::LimitsUnsatisfiable);
+                continue;
+            }
+            if p.speed > l.max_speed.max(v0) + SLACK || p.speed < -SLACK {
+                flags.insert(SafetyRule::SpeedLimit);
+            }
+            if p.accel > l.max_accel + SLACK || p.accel < -l.max_decel - SLACK {
+                flags.insert(SafetyRule::AccelLimit);
+            }
+            if libm::fabsf(p.jerk) > l.max_jerk + SLACK {
+                flags.insert(SafetyRule::JerkLimit);
+            }
+            let k = libm::fabsf(p.curvature);
+            if k > l.max_curvature + SLACK {
+                flags.insert(SafetyRule::CurvatureLimit);
+            }
+            if p.speed * p.speed * k > l.max_lateral_accel + SLACK {
+                flags.insert(SafetyRule::LateralAccelLimit);
+            }
+            if libm::fabsf(wrap_angle(p.heading - heading0)) > l.max_heading_change + SLACK {
+                flags.insert(SafetyRule::HeadingLimit);
+            }
+        }
+        flags
+    }
+
+    /// Rule 6: a controlled stop along the arc the car is on, at the MRM deceleration.
+    pub fn minimum_risk(&self, ego: &EgoState) -> Trajectory {
+        let l = &self.limits;
+        let v0 = if ego.speed.is_finite() { ego.speed.clamp(0.0, MAX_PLAUSIBLE_SPEED) } else { 0.0 };
+        let mut k = if ego.yaw_rate.is_finite() && v0 > 1.0 { ego.yaw_rate / v0 } else { 0.0 };
+        let k_lat = if v0 > 0.0 { l.max_lateral_accel / (v0 * v0) } else { l.max_curvature };
+        let k_max = l.max_curvature.min(k_lat);
+        // max∘min rather than clamp: clamp panics on inverted bounds, and k_max is data.
+        k = k.max(-k_max).min(k_max);
+        let profile = SpeedProfile::Braking(BrakingProfile::new(v0, l.mrm_decel, l.brake_jerk.min(l.max_jerk)));
+        Plan { path: Path::Arc { curvature: k }, profile, point_dt: point_dt(&self.trajectory) }.sample()
+    }
+
+    /// Rules 2–6 for a valid observation: turns the policy's `action` into the trajectory
+    /// to execute, recording what acted in `report`.
+    pub fn apply(
+        &self,
+        action: &[f32; ACTION_DIM],
+        obs: &Observation,
+        report: &mut SafetyReport,
+    ) -> (Trajectory, Outcome) {
+        if action.iter().any(|a| !a.is_finite()) {
+            return self.fallback(SafetyRule::ActionNonFinite, &obs.ego, report);
+        }
+        let mut clamped = *action;
+        for a in clamped.iter_mut() {
+            if *a < -1.0 || *a > 1.0 {
+                *a = a.clamp(-1.0, 1.0);
+                report.clamped_values += 1;
+            }
+        }
+        if report.clamped_values > 0 {
+            report.flags.insert(SafetyRule::ActionClamped);
+        }
+        let v0 = obs.ego.speed.max(0.0);
+        let cfg = &self.trajectory;
+        let knots = Knots::from_action(&clamped, cfg);
+        let mut plan = Plan::from_knots(&knots, v0, cfg);
+        let mut traj = plan.sample();
+        report.blend = 1.0;
+        let violated = self.limit_violations(&traj, v0);
+        if !violated.is_empty() {
+            report.flags.0 |= violated.0;
+            let reference = Knots::straight(v0.min(self.limits.max_speed));
+            let candidate = |lambda: f32| {
+                let p = Plan::from_knots(&knots.blend(&reference, lambda), v0, cfg);
+                let t = p.sample();
+                (p, t)
+            };
+            let (p0, t0) = candidate(0.0);
+            if !self.limit_violations(&t0, v0).is_empty() {
+                return self.fallback(SafetyRule::LimitsUnsatisfiable, &obs.ego, report);
+            }
+            let (mut lo, mut hi) = (0.0f32, 1.0f32);
+            (plan, traj, report.blend) = (p0, t0, 0.0);
+            for _ in 0..REPAIR_STEPS {
+                let mid = 0.5 * (lo + hi);
+                let (p, t) = candidate(mid);
+                if self.limit_violations(&t, v0).is_empty() {
+                    (lo, plan, traj, report.blend) = (mid, p, t, mid);
+                } else {
+                    hi = mid;
+                }
+            }
+        }
+        if let Some((distance, rule)) = self.stop_point(&traj, &obs.image, v0) {
+            report.flags.insert(rule);
+            let l = &self.limits;
+            let (braking, in_time) =
+                BrakingProfile::to_stop_within(v0, distance, l.max_decel, l.brake_jerk.min(l.max_jerk));
+            if !in_time {
+                report.flags.insert(SafetyRule::CannotStopInTime);
+            }
+            report.stop_distance = distance;
+            plan.profile = SpeedProfile::Braking(braking);
+            traj = plan.sample();
+            if !self.limit_violations(&traj, v0).is_empty() {
+                return self.fallback(SafetyRule::LimitsUnsatisfiable, &obs.ego, report);
+            }
+        }
+        let outcome = if report.flags.is_empty() { Outcome::Nominal } else { Outcome::Intervened };
+        (traj, outcome)
+    }
+
+    /// The minimum-risk manoeuvre, flagged with its cause.
+    pub fn fallback(&self, cause: SafetyRule, ego: &EgoState, report: &mut SafetyReport) -> (Trajectory, Outcome) {
+        report.flags.insert(cause);
+        report.flags.insert(SafetyRule::MinimumRiskManeuver);
+        report.fallback_used = 1;
+        report.blend = 0.0;
+        (self.minimum_risk(ego), Outcome::MinimumRisk)
+    }
+
+    /// Rules 4 and 5: the nearest stop the image demands along `traj`, as the distance to
+    /// stop within and the rule that demands it.
+    fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32) -> Option<(f32, SafetyRule)> {
+        let l = &self.limits;
+        let reach = v0 * v0 / (2.0 * l.comfort_decel) + l.stop_margin;
+        let ttc_reach = v0 * l.min_ttc;
+        let mut best: Option<(f32, SafetyRule)> = None;
+        for p in traj.points.iter() {
+            let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
+            // Obstacles: across the front bumper where the car will be at this point.
+            let (bx, by) = (p.x + c * l.front_overhang, p.y + s * l.front_overhang);
+            let hit_obstacle = [0.0f32, l.half_width, -l.half_width]
+                .iter()
+                .any(|off| self.majority(image, bx - s * off, by + c * off, Class::is_obstacle));
+            if hit_obstacle {
+                if p.arc_length <= reach || p.arc_length <= ttc_reach {
+                    let d = (p.arc_length - l.stop_margin).max(0.0);
+                    if best.is_none_or(|(b, _)| d < b) {
+                        best = Some((d, SafetyRule::Obstacle));
+                    }
+                }
+                break;
+            }
+            let off_road = self.majority(image, p.x, p.y, |c| !c.is_drivable() && !c.is_obstacle());
+            if off_road {
+                if p.arc_length <= reach {
+                    let d = (p.arc_length - l.stop_margin).max(0.0);
+                    if best.is_none_or(|(b, _)| d < b) {
+                        best = Some((d, SafetyRule::Corridor));
+                    }
+                }
+                break;
+            }
+        }
+        best
+    }
+
+    /// Whether most of the 3×3 pixels around the ground point (x, y) satisfy `pred`
+    /// (robust to single mislabelled pixels); false when the point is not visible.
+    fn majority(&self, image: &SegmentationImage, x: f32, y: f32, pred: fn(Class) -> bool) -> bool {
+        let Some((row, col)) = self.camera.project_ground(x, y).and_then(|p| p.index()) else { return false };
+        if (row as f32) < self.camera.horizon_row() {
+            return false;
+        }
+        let (mut yes, mut seen) = (0u32, 0u32);
+        for r in row.saturating_sub(1)..=(row + 1).min(IMAGE_HEIGHT - 1) {
+            for c in col.saturating_sub(1)..=(col + 1).min(IMAGE_WIDTH - 1) {
+                seen += 1;
+                // A non-palette colour counts as unknown: neither drivable nor obstacle.
+                if image.class(r, c).is_some_and(pred) {
+                    yes += 1;
+                }
+            }
+        }
+        2 * yes > seen
+    }
+}
+
+/// `a` wrapped into (−π, π].
+fn wrap_angle(a: f32) -> f32 {
+    use core::f32::consts::{PI, TAU};
+    if !a.is_finite() {
+        return a;
+    }
+    let w = a - TAU * libm::floorf((a + PI) / TAU);
+    if w <= -PI { w + TAU } else { w }
+}

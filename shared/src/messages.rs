@@ -1,0 +1,349 @@
+//! The messages between simulator, runtime and trainer (DESIGN §3).
+//!
+//! Every message is `#[repr(C)]`, fixed-size and free of pointers, so the same type serves
+//! in-process calls and shared-memory transport. Frames: the *ego frame* has its origin at
+//! the vehicle reference point (rear axle centre on the ground), x forward, y left, z up;
+//! angles are radians counter-clockwise; times are seconds unless a field says `_ns`.
+
+use crate::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_LEN, IMAGE_WIDTH, TRAJECTORY_POINTS};
+use crate::palette::Class;
+
+/// Version of the message layout below; bumped on any layout change.
+pub const MESSAGE_VERSION: u32 = 1;
+
+/// Identity and timing of one observation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct ObservationHeader {
+    /// Must equal [`MESSAGE_VERSION`].
+    pub version: u32,
+    /// Index of the agent this observation belongs to.
+    pub agent: u32,
+    /// Strictly increasing per agent; the command echoes it.
+    pub sequence: u64,
+    /// Capture time of the image, nanoseconds on the simulation (or vehicle) clock.
+    pub timestamp_ns: u64,
+    /// Image height in pixels; must be [`IMAGE_HEIGHT`].
+    pub height: u16,
+    /// Image width in pixels; must be [`IMAGE_WIDTH`].
+    pub width: u16,
+    /// Channels per pixel; must be [`IMAGE_CHANNELS`].
+    pub channels: u16,
+    /// Zero.
+    pub reserved: u16,
+}
+
+/// The vehicle's own state at the time of the observation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct EgoState {
+    /// Forward speed, m/s.
+    pub speed: f32,
+    /// Longitudinal acceleration, m/s².
+    pub accel: f32,
+    /// Yaw rate, rad/s (positive turns left).
+    pub yaw_rate: f32,
+    /// Front-wheel steering angle, rad (positive left).
+    pub steering: f32,
+    /// Time this state was measured, nanoseconds on the same clock as the header.
+    pub timestamp_ns: u64,
+}
+
+/// An 84×84×3 semantic-segmentation frame, HWC, one palette colour per pixel.
+#[derive(Clone, PartialEq, Eq)]
+#[repr(C)]
+pub struct SegmentationImage {
+    /// Row-major RGB bytes.
+    pub pixels: [u8; IMAGE_LEN],
+}
+
+impl SegmentationImage {
+    /// A frame filled with one class.
+    pub const fn filled(class: Class) -> Self {
+        let c = class.color();
+        let mut pixels = [0u8; IMAGE_LEN];
+        let mut i = 0;
+        while i < IMAGE_LEN {
+            pixels[i] = c[i % 3];
+            i += 1;
+        }
+        Self { pixels }
+    }
+
+    /// The colour at (`row`, `col`), or `None` outside the frame.
+    pub fn rgb(&self, row: usize, col: usize) -> Option<[u8; 3]> {
+        if row >= IMAGE_HEIGHT || col >= IMAGE_WIDTH {
+            return None;
+        }
+        let i = (row * IMAGE_WIDTH + col) * IMAGE_CHANNELS;
+        match self.pixels.get(i..i + 3) {
+            Some([r, g, b]) => Some([*r, *g, *b]),
+            _ => None,
+        }
+    }
+
+    /// The class at (`row`, `col`); `None` outside the frame or for a non-palette colour.
+    pub fn class(&self, row: usize, col: usize) -> Option<Class> {
+        self.rgb(row, col).and_then(Class::from_color)
+    }
+
+    /// Paints one pixel; ignored outside the frame.
+    pub fn set(&mut self, row: usize, col: usize, class: Class) {
+        if row >= IMAGE_HEIGHT || col >= IMAGE_WIDTH {
+            return;
+        }
+        let i = (row * IMAGE_WIDTH + col) * IMAGE_CHANNELS;
+        if let Some(px) = self.pixels.get_mut(i..i + 3) {
+            px.copy_from_slice(&class.color());
+        }
+    }
+}
+
+impl core::fmt::Debug for SegmentationImage {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "SegmentationImage({IMAGE_HEIGHT}x{IMAGE_WIDTH}x{IMAGE_CHANNELS})")
+    }
+}
+
+/// What the simulator (or the vehicle) sends the runtime each decision step.
+#[derive(Debug, Clone, PartialEq)]
+#[repr(C)]
+pub struct Observation {
+    /// Identity and timing.
+    pub header: ObservationHeader,
+    /// Vehicle state.
+    pub ego: EgoState,
+    /// Camera frame.
+    pub image: SegmentationImage,
+}
+
+impl Observation {
+    /// A well-formed observation of `image` at `timestamp_ns`.
+    pub fn new(agent: u32, sequence: u64, timestamp_ns: u64, ego: EgoState, image: SegmentationImage) -> Self {
+        Self {
+            header: ObservationHeader {
+                version: MESSAGE_VERSION,
+                agent,
+                sequence,
+                timestamp_ns,
+                height: IMAGE_HEIGHT as u16,
+                width: IMAGE_WIDTH as u16,
+                channels: IMAGE_CHANNELS as u16,
+                reserved: 0,
+            },
+            ego,
+            image,
+        }
+    }
+}
+
+/// One point of the trajectory, in the ego frame of the observation it answers.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct TrajectoryPoint {
+    /// Forward position, m.
+    pub x: f32,
+    /// Left position, m.
+    pub y: f32,
+    /// Heading, rad, counter-clockwise from the ego x axis.
+    pub heading: f32,
+    /// Signed curvature, 1/m (positive turns left).
+    pub curvature: f32,
+    /// Arc length from point 0, m.
+    pub arc_length: f32,
+    /// Derivative of curvature along the arc, 1/m².
+    pub dkappa_ds: f32,
+    /// Speed, m/s.
+    pub speed: f32,
+    /// Longitudinal acceleration, m/s².
+    pub accel: f32,
+    /// Time from the observation, s.
+    pub time: f32,
+    /// Longitudinal jerk, m/s³.
+    pub jerk: f32,
+}
+
+impl TrajectoryPoint {
+    /// The ten values in the DESIGN §3 order.
+    pub const fn values(&self) -> [f32; 10] {
+        [
+            self.x,
+            self.y,
+            self.heading,
+            self.curvature,
+            self.arc_length,
+            self.dkappa_ds,
+            self.speed,
+            self.accel,
+            self.time,
+            self.jerk,
+        ]
+    }
+
+    /// Whether every value is finite.
+    pub fn is_finite(&self) -> bool {
+        self.values().iter().all(|v| v.is_finite())
+    }
+}
+
+/// The 23×10 trajectory handed to the car controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct Trajectory {
+    /// Points uniformly spaced in time over the horizon; point 0 is the ego pose.
+    pub points: [TrajectoryPoint; TRAJECTORY_POINTS],
+}
+
+impl Default for Trajectory {
+    fn default() -> Self {
+        Self { points: [TrajectoryPoint::default(); TRAJECTORY_POINTS] }
+    }
+}
+
+/// The safety-cage rules, as bits of [`SafetyFlags`] (DESIGN §4, in cage order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum SafetyRule {
+    /// The observation was malformed: wrong version or dimensions, or non-finite ego state.
+    InputInvalid = 1 << 0,
+    /// The observation was older than the allowed age (or from the future).
+    InputStale = 1 << 1,
+    /// The policy's action had a NaN or infinite value.
+    ActionNonFinite = 1 << 2,
+    /// Action values outside [−1, 1] were clamped.
+    ActionClamped = 1 << 3,
+    /// The trajectory exceeded the speed limit.
+    SpeedLimit = 1 << 4,
+    /// The trajectory exceeded the acceleration or braking limit.
+    AccelLimit = 1 << 5,
+    /// The trajectory exceeded the jerk limit.
+    JerkLimit = 1 << 6,
+    /// The trajectory exceeded the curvature limit.
+    CurvatureLimit = 1 << 7,
+    /// The trajectory exceeded the lateral-acceleration limit v²κ.
+    LateralAccelLimit = 1 << 8,
+    /// The trajectory turned further than the heading-change limit.
+    HeadingLimit = 1 << 9,
+    /// The path left the drivable area within stopping distance; the cage brakes before it.
+    Corridor = 1 << 10,
+    /// Obstacle pixels on the path within stopping distance; the cage brakes before them.
+    Obstacle = 1 << 11,
+    /// The required stop was shorter than the emergency deceleration allows.
+    CannotStopInTime = 1 << 12,
+    /// No repaired trajectory satisfied the limits.
+    LimitsUnsatisfiable = 1 << 13,
+    /// The minimum-risk manoeuvre (controlled stop in lane) replaced the trajectory.
+    MinimumRiskManeuver = 1 << 14,
+}
+
+impl SafetyRule {
+    /// Every rule, in bit order.
+    pub const ALL: [SafetyRule; 15] = [
+        SafetyRule::InputInvalid,
+        SafetyRule::InputStale,
+        SafetyRule::ActionNonFinite,
+        SafetyRule::ActionClamped,
+        SafetyRule::SpeedLimit,
+        SafetyRule::AccelLimit,
+        SafetyRule::JerkLimit,
+        SafetyRule::CurvatureLimit,
+        SafetyRule::LateralAccelLimit,
+        SafetyRule::HeadingLimit,
+        SafetyRule::Corridor,
+        SafetyRule::Obstacle,
+        SafetyRule::CannotStopInTime,
+        SafetyRule::LimitsUnsatisfiable,
+        SafetyRule::MinimumRiskManeuver,
+    ];
+}
+
+/// Which safety rules acted on a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[repr(transparent)]
+pub struct SafetyFlags(pub u32);
+
+impl SafetyFlags {
+    /// No rule acted.
+    pub const NONE: SafetyFlags = SafetyFlags(0);
+
+    /// Whether `rule` acted.
+    pub const fn contains(self, rule: SafetyRule) -> bool {
+        self.0 & rule as u32 != 0
+    }
+
+    /// Records that `rule` acted.
+    pub fn insert(&mut self, rule: SafetyRule) {
+        self.0 |= rule as u32;
+    }
+
+    /// Whether no rule acted.
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+/// What the safety cage did to one command.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct SafetyReport {
+    /// Rules that acted.
+    pub flags: SafetyFlags,
+    /// Action values clamped into [−1, 1].
+    pub clamped_values: u16,
+    /// 1 when the minimum-risk manoeuvre replaced the trajectory, else 0.
+    pub fallback_used: u8,
+    /// Zero.
+    pub reserved: u8,
+    /// Share of the policy's knot offsets kept by the limit repair (1 = untouched).
+    pub blend: f32,
+    /// Distance to the stop point the cage imposed, m (0 when none).
+    pub stop_distance: f32,
+}
+
+/// The policy's outputs a learner needs (ML-Agents per-dimension semantics).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct PolicyOutput {
+    /// The action before clamping: the mean, or mean + σ·ε in sampled mode.
+    pub raw_action: [f32; ACTION_DIM],
+    /// Mean of the Gaussian policy.
+    pub mean: [f32; ACTION_DIM],
+    /// State-independent log standard deviation (after the runtime's clamp).
+    pub log_std: [f32; ACTION_DIM],
+    /// Per-dimension log-probability of `raw_action`.
+    pub log_prob: [f32; ACTION_DIM],
+    /// Critic's value estimate.
+    pub value: f32,
+}
+
+/// Identity of one command.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct CommandHeader {
+    /// Must equal [`MESSAGE_VERSION`].
+    pub version: u32,
+    /// Agent the command is for.
+    pub agent: u32,
+    /// Sequence number of the observation it answers.
+    pub sequence: u64,
+    /// Timestamp of the observation it answers, ns.
+    pub timestamp_ns: u64,
+    /// Identifier of the weights that produced it (CRC of the weight file).
+    pub policy_id: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// What the runtime sends back: a trajectory, what the cage did, and the policy outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct Command {
+    /// Identity.
+    pub header: CommandHeader,
+    /// The trajectory to execute.
+    pub trajectory: Trajectory,
+    /// What the safety cage did.
+    pub safety: SafetyReport,
+    /// Raw policy outputs for learning.
+    pub policy: PolicyOutput,
+}
