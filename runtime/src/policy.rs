@@ -149,12 +149,12 @@ impl NonZero {
     fn gather(&mut self, x: &[f32]) -> usize {
         let mut n = 0;
         for (i, &xi) in x.iter().enumerate() {
-            if xi != 0.0 {
-                if let (Some(slot_i), Some(slot_v)) = (self.index.get_mut(n), self.value.get_mut(n)) {
-                    *slot_i = i as u16;
-                    *slot_v = xi;
-                    n += 1;
-                }
+            if xi != 0.0
+                && let (Some(slot_i), Some(slot_v)) = (self.index.get_mut(n), self.value.get_mut(n))
+            {
+                *slot_i = i as u16;
+                *slot_v = xi;
+                n += 1;
             }
         }
         n

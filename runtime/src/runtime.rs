@@ -159,10 +159,11 @@ impl<'w> Runtime<'w> {
         p.mean = fwd.mean;
         p.log_std = fwd.log_std;
         p.value = fwd.value;
-        for i in 0..ACTION_DIM {
-            let (eps, log_std) = (noise[i], fwd.log_std[i]);
-            p.raw_action[i] = fwd.mean[i] + libm::expf(log_std) * eps;
-            p.log_prob[i] = -0.5 * eps * eps - log_std - HALF_LN_TAU;
+        for ((((raw, lp), eps), mean), log_std) in
+            p.raw_action.iter_mut().zip(&mut p.log_prob).zip(noise).zip(fwd.mean).zip(fwd.log_std)
+        {
+            *raw = mean + libm::expf(log_std) * eps;
+            *lp = -0.5 * eps * eps - log_std - HALF_LN_TAU;
         }
         let (traj, outcome) = self.cage.apply(&p.raw_action, obs, &mut cmd.safety);
         cmd.trajectory = traj;

@@ -132,7 +132,8 @@ impl SafetyCage {
         let k_max = l.max_curvature.min(k_lat);
         // max∘min rather than clamp: clamp panics on inverted bounds, and k_max is data.
         k = k.max(-k_max).min(k_max);
-        let profile = SpeedProfile::Braking(BrakingProfile::new(v0, l.mrm_decel, l.brake_jerk.min(l.max_jerk)));
+        let jerk = l.brake_jerk.min(l.max_jerk);
+        let profile = SpeedProfile::Braking(BrakingProfile::new(v0, ego.accel, l.mrm_decel, jerk));
         Plan { path: Path::Arc { curvature: k }, profile, point_dt: point_dt(&self.trajectory) }.sample()
     }
 
@@ -191,8 +192,8 @@ impl SafetyCage {
         if let Some((distance, rule)) = self.stop_point(&traj, &obs.image, v0) {
             report.flags.insert(rule);
             let l = &self.limits;
-            let (braking, in_time) =
-                BrakingProfile::to_stop_within(v0, distance, l.max_decel, l.brake_jerk.min(l.max_jerk));
+            let jerk = l.brake_jerk.min(l.max_jerk);
+            let (braking, in_time) = BrakingProfile::to_stop_within(v0, obs.ego.accel, distance, l.max_decel, jerk);
             if !in_time {
                 report.flags.insert(SafetyRule::CannotStopInTime);
             }
@@ -220,28 +221,29 @@ impl SafetyCage {
     /// stop within and the rule that demands it.
     fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32) -> Option<(f32, SafetyRule)> {
         let l = &self.limits;
-        let reach = v0 * v0 / (2.0 * l.comfort_decel) + l.stop_margin;
+        // Distance the car needs to stop comfortably, and the distance it covers within the
+        // TTC threshold; an obstacle or the road's edge nearer than either makes the cage act.
+        let reach = v0 * v0 / (2.0 * l.comfort_decel);
         let ttc_reach = v0 * l.min_ttc;
         let mut best: Option<(f32, SafetyRule)> = None;
         for p in traj.points.iter() {
             let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
-            // Obstacles: across the front bumper where the car will be at this point.
-            let (bx, by) = (p.x + c * l.front_overhang, p.y + s * l.front_overhang);
+            // Obstacles: across the front bumper, plus the stop margin, where the car will be
+            // at this point; a hit means the car must stop before this point.
+            let ahead = l.front_overhang + l.stop_margin;
+            let (bx, by) = (p.x + c * ahead, p.y + s * ahead);
             let hit_obstacle = [0.0f32, l.half_width, -l.half_width]
                 .iter()
                 .any(|off| self.majority(image, bx - s * off, by + c * off, Class::is_obstacle));
             if hit_obstacle {
-                if p.arc_length <= reach || p.arc_length <= ttc_reach {
-                    let d = (p.arc_length - l.stop_margin).max(0.0);
-                    if best.is_none_or(|(b, _)| d < b) {
-                        best = Some((d, SafetyRule::Obstacle));
-                    }
+                if p.arc_length <= reach.max(ttc_reach) {
+                    best = Some((p.arc_length, SafetyRule::Obstacle));
                 }
                 break;
             }
             let off_road = self.majority(image, p.x, p.y, |c| !c.is_drivable() && !c.is_obstacle());
             if off_road {
-                if p.arc_length <= reach {
+                if p.arc_length <= reach + l.stop_margin {
                     let d = (p.arc_length - l.stop_margin).max(0.0);
                     if best.is_none_or(|(b, _)| d < b) {
                         best = Some((d, SafetyRule::Corridor));

@@ -130,24 +130,32 @@ impl Segment {
     }
 }
 
-/// Braking from `v0` to a stop: deceleration ramps up at a constant jerk, then holds.
+/// Braking from `v0` to a stop: from the current acceleration, deceleration ramps up at a
+/// constant jerk, then holds until standstill.
+///
+/// Starting from the measured acceleration (not from 0) matters: a cage that re-plans every
+/// decision would otherwise restart the ramp each time and never reach full braking.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BrakingProfile {
     v0: f32,
+    a0: f32,
     decel: f32,
     jerk: f32,
 }
 
 impl BrakingProfile {
-    /// Braking at `decel` (> 0, m/s²) reached with ramp `jerk` (> 0, m/s³).
-    pub fn new(v0: f32, decel: f32, jerk: f32) -> Self {
-        Self { v0: v0.max(0.0), decel: decel.max(1e-3), jerk: jerk.max(1e-3) }
+    /// Braking at `decel` (> 0, m/s²) reached from acceleration `a0` with ramp `jerk`
+    /// (> 0, m/s³). `a0` is limited to [−decel, 0]: braking never speeds up.
+    pub fn new(v0: f32, a0: f32, decel: f32, jerk: f32) -> Self {
+        let decel = decel.max(1e-3);
+        let a0 = if a0.is_finite() { a0.max(-decel).min(0.0) } else { 0.0 };
+        Self { v0: v0.max(0.0), a0, decel, jerk: jerk.max(1e-3) }
     }
 
     /// The gentlest deceleration in (0, `max_decel`] that stops within `distance`, and
     /// whether it does; if even `max_decel` is not enough, `max_decel` and `false`.
-    pub fn to_stop_within(v0: f32, distance: f32, max_decel: f32, jerk: f32) -> (Self, bool) {
-        let hardest = Self::new(v0, max_decel, jerk);
+    pub fn to_stop_within(v0: f32, a0: f32, distance: f32, max_decel: f32, jerk: f32) -> (Self, bool) {
+        let hardest = Self::new(v0, a0, max_decel, jerk);
         if hardest.stopping_distance() > distance {
             return (hardest, false);
         }
@@ -155,13 +163,13 @@ impl BrakingProfile {
         // Stopping distance falls monotonically with deceleration: bisect, bounded.
         for _ in 0..24 {
             let mid = 0.5 * (lo + hi);
-            if Self::new(v0, mid, jerk).stopping_distance() > distance {
+            if Self::new(v0, a0, mid, jerk).stopping_distance() > distance {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        (Self::new(v0, hi, jerk), true)
+        (Self::new(v0, a0, hi, jerk), true)
     }
 
     /// Distance until standstill, m.
@@ -171,23 +179,29 @@ impl BrakingProfile {
 
     /// Kinematics at time `t`.
     pub fn eval(&self, t: f32) -> Kinematics {
-        let (v0, a, j) = (self.v0, self.decel, self.jerk);
+        let (v0, a0, a, j) = (self.v0, self.a0, self.decel, self.jerk);
         let t = t.max(0.0);
-        let ramp = a / j;
-        // Stopped during the ramp?
-        let ramp_stop = libm::sqrtf(2.0 * v0 / j);
+        let ramp = (a0 + a) / j;
+        let ramp_at = |t: f32| Kinematics {
+            s: v0 * t + 0.5 * a0 * t * t - j * t * t * t / 6.0,
+            v: v0 + a0 * t - 0.5 * j * t * t,
+            a: a0 - j * t,
+            j: -j,
+        };
+        // Standstill during the ramp: the positive root of v0 + a0·t − j·t²/2 = 0.
+        let ramp_stop = (a0 + libm::sqrtf(a0 * a0 + 2.0 * j * v0)) / j;
         if ramp_stop <= ramp {
             if t < ramp_stop {
-                return Kinematics { s: v0 * t - j * t * t * t / 6.0, v: v0 - 0.5 * j * t * t, a: -j * t, j: -j };
+                return ramp_at(t);
             }
-            let s = v0 * ramp_stop - j * ramp_stop * ramp_stop * ramp_stop / 6.0;
-            return Kinematics { s, v: 0.0, a: 0.0, j: 0.0 };
+            let end = ramp_at(ramp_stop);
+            return Kinematics { s: end.s, v: 0.0, a: 0.0, j: 0.0 };
         }
         if t < ramp {
-            return Kinematics { s: v0 * t - j * t * t * t / 6.0, v: v0 - 0.5 * j * t * t, a: -j * t, j: -j };
+            return ramp_at(t);
         }
-        let v1 = v0 - 0.5 * j * ramp * ramp;
-        let s1 = v0 * ramp - j * ramp * ramp * ramp / 6.0;
+        let k1 = ramp_at(ramp);
+        let (v1, s1) = (k1.v, k1.s);
         let stop = ramp + v1 / a;
         if t < stop {
             let u = t - ramp;

@@ -104,11 +104,11 @@ impl SplinePath {
         for k in knots {
             let p = V2::new(k[0], k[1]);
             let (Some(prev), true) = (pts.get(n - 1), p.x.is_finite() && p.y.is_finite()) else { continue };
-            if (p - prev).norm() > MIN_KNOT_SPACING {
-                if let Some(slot) = pts.get_mut(n) {
-                    *slot = p;
-                    n += 1;
-                }
+            if (p - prev).norm() > MIN_KNOT_SPACING
+                && let Some(slot) = pts.get_mut(n)
+            {
+                *slot = p;
+                n += 1;
             }
         }
         let zero = Cubic { c: [V2::zeros(); 4] };
@@ -215,6 +215,8 @@ impl SplinePath {
 }
 
 /// The geometry a trajectory follows.
+// Unboxed on purpose: the runtime has no heap, and a plan lives on the stack for one step.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Path {
     /// The policy's spline.

@@ -72,10 +72,7 @@ impl Plan {
             v[k + 1] = knots.speed[k].max(0.0);
         }
         let speed = MonotoneSpeed::new(config.knot_dt, v);
-        let mut xy = [[0.0f32; 2]; KNOTS];
-        for k in 0..KNOTS {
-            xy[k] = [speed.distance_at_knot(k + 1), knots.lateral[k]];
-        }
+        let xy: [[f32; 2]; KNOTS] = core::array::from_fn(|k| [speed.distance_at_knot(k + 1), knots.lateral[k]]);
         Self {
             path: Path::Spline(SplinePath::through(&xy)),
             profile: SpeedProfile::Monotone(speed),

@@ -52,4 +52,5 @@ pub const MAX_CONV2_SIDE: usize = conv_out(MAX_CONV1_SIDE, CONV2_KERNEL, CONV2_S
 pub const MAX_FLAT: usize = MAX_CONV2_SIDE * MAX_CONV2_SIDE * MAX_CONV2_CHANNELS;
 
 const _: () = assert!(MAX_CONV1_SIDE == 20 && MAX_CONV2_SIDE == 9 && MAX_FLAT == 2592);
-const _: () = assert!(IMAGE_HEIGHT % 2 == 0 && IMAGE_HEIGHT % 3 == 0 && IMAGE_HEIGHT % 4 == 0);
+const _: () =
+    assert!(IMAGE_HEIGHT.is_multiple_of(2) && IMAGE_HEIGHT.is_multiple_of(3) && IMAGE_HEIGHT.is_multiple_of(4));

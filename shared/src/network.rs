@@ -62,7 +62,7 @@ impl NetworkShape {
     /// Checks the shape against the topology and the runtime's maxima.
     pub fn validate(&self) -> Result<(), ShapeError> {
         let d = self.downsample as usize;
-        if d == 0 || d > MAX_DOWNSAMPLE || IMAGE_HEIGHT % d != 0 || IMAGE_WIDTH % d != 0 {
+        if d == 0 || d > MAX_DOWNSAMPLE || !IMAGE_HEIGHT.is_multiple_of(d) || !IMAGE_WIDTH.is_multiple_of(d) {
             return Err(ShapeError::Downsample(self.downsample));
         }
         let widths = [

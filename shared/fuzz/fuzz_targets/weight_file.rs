@@ -10,6 +10,19 @@ use egodrive_shared::{Class, Command, EgoState, Observation, SegmentationImage, 
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
+    check(data);
+    // Again with the CRC trailer made to match, so mutations reach the header decoder, the
+    // shape and tensor-table checks and the runtime instead of stopping at the checksum.
+    if data.len() >= 4 {
+        let mut fixed = data.to_vec();
+        let body = fixed.len() - 4;
+        let crc = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&fixed[..body]);
+        fixed[body..].copy_from_slice(&crc.to_le_bytes());
+        check(&fixed);
+    }
+});
+
+fn check(data: &[u8]) {
     let bytes = AlignedBytes::from_slice(data);
     if WeightFile::parse(&bytes).is_ok() {
         let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).expect("a parsed file loads");
@@ -18,4 +31,4 @@ fuzz_target!(|data: &[u8]| {
         let mut cmd = Command::default();
         rt.step(&obs, Mode::Deterministic, 0, &mut cmd);
     }
-});
+}

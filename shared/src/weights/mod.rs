@@ -221,7 +221,7 @@ impl<'a> WeightFile<'a> {
         }
         let header_len = read_u32(bytes, HEADER_LEN_RANGE).ok_or(WeightError::BadLength)? as usize;
         let data_len = read_u32(bytes, DATA_LEN_RANGE).ok_or(WeightError::BadLength)? as usize;
-        if header_len > MAX_HEADER_LEN || data_len > MAX_DATA_LEN || data_len % TENSOR_ALIGN != 0 {
+        if header_len > MAX_HEADER_LEN || data_len > MAX_DATA_LEN || !data_len.is_multiple_of(TENSOR_ALIGN) {
             return Err(WeightError::BadLength);
         }
         let data_offset = align_up(PREAMBLE_LEN + header_len);
@@ -257,12 +257,12 @@ impl<'a> WeightFile<'a> {
                 return Err(WeightError::TensorShape { index: index as u8 });
             }
             let offset = desc.offset as usize;
-            if offset % TENSOR_ALIGN != 0 || offset + spec.len() * 4 > data_len {
+            if !offset.is_multiple_of(TENSOR_ALIGN) || offset + spec.len() * 4 > data_len {
                 return Err(WeightError::TensorPlacement { index: index as u8 });
             }
         }
         let data_bytes = bytes.get(data_offset..data_offset + data_len).ok_or(WeightError::BadLength)?;
-        if (data_bytes.as_ptr() as usize) % TENSOR_ALIGN != 0 {
+        if !(data_bytes.as_ptr() as usize).is_multiple_of(TENSOR_ALIGN) {
             return Err(WeightError::Misaligned);
         }
         let data: &'a [f32] = bytemuck::try_cast_slice(data_bytes).map_err(|_| WeightError::Misaligned)?;
