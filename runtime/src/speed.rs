@@ -229,3 +229,55 @@ impl SpeedProfile {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Numerically integrated speed matches the analytic distance.
+    fn check_consistent(eval: impl Fn(f32) -> Kinematics, horizon: f32) {
+        let n = 3000;
+        let h = horizon / n as f32;
+        let mut s = 0.0f32;
+        for i in 0..n {
+            let (a, b) = (eval(i as f32 * h), eval((i + 1) as f32 * h));
+            s += 0.5 * (a.v + b.v) * h;
+            // v' = a, except across the one jump of a (the end of the profile, or standstill).
+            if (a.a - b.a).abs() < 0.1 {
+                assert!((b.v - a.v - 0.5 * (a.a + b.a) * h).abs() < 1e-4, "v' ≠ a at t = {}", i as f32 * h);
+            }
+        }
+        let end = eval(horizon).s;
+        assert!((s - end).abs() < 1e-2 * end.max(1.0), "∫v = {s}, s = {end}");
+    }
+
+    #[test]
+    fn monotone_profile_passes_through_its_knots_and_integrates() {
+        let v = [10.0, 12.0, 15.0, 15.0, 8.0, 0.0, 3.0];
+        let m = MonotoneSpeed::new(0.5, v);
+        for (k, vk) in v.iter().enumerate() {
+            assert!((m.eval(k as f32 * 0.5).v - vk).abs() < 1e-5);
+        }
+        check_consistent(|t| m.eval(t), 3.0);
+    }
+
+    #[test]
+    fn braking_profile_stops_where_it_says_and_integrates() {
+        for (v0, a0) in [(20.0, 0.0), (20.0, 1.5), (10.0, -2.0), (0.5, 0.0), (0.0, 0.0)] {
+            let b = BrakingProfile::new(v0, a0, 4.0, 10.0);
+            check_consistent(|t| b.eval(t), 8.0);
+            assert_eq!(b.eval(100.0).v, 0.0);
+            // A jerk-limited stop needs more room than an instant one, less than coasting.
+            let d = b.stopping_distance();
+            assert!(d >= v0 * v0 / 8.0 - 1e-3 && d <= v0 * 8.0 + 1e-3, "v0 {v0}: d {d}");
+        }
+    }
+
+    #[test]
+    fn stop_within_finds_the_gentlest_sufficient_deceleration() {
+        let (b, ok) = BrakingProfile::to_stop_within(15.0, 0.0, 40.0, 6.0, 10.0);
+        assert!(ok && b.stopping_distance() <= 40.0 && b.stopping_distance() > 39.0);
+        let (b, ok) = BrakingProfile::to_stop_within(15.0, 0.0, 5.0, 6.0, 10.0);
+        assert!(!ok && b.stopping_distance() > 5.0);
+    }
+}
