@@ -61,6 +61,6 @@ fn paper_network_gives_the_golden_hashes() {
 }
 
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else.
-const GOLDEN_SMALL: [u64; 3] = [0x24fe6680493ff3ec, 0xa8a6d208d4001f71, 0xe4ff39d29e58b22b];
+const GOLDEN_SMALL: [u64; 3] = [0x3367e5a74ca0f30e, 0x74594ad76f9b5d64, 0x6eb8bef3f9df3e28];
 /// CRC of the generated paper-size weight file, and the hashes of its commands.
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xed542af6, [0xf0abb486171d6531, 0x9f352c0d24be2d13]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xed542af6, [0x128d63687ee863f3, 0x38c706d5fb6db73f]);

@@ -8,7 +8,7 @@ use crate::dims::{IMAGE_HEIGHT, IMAGE_WIDTH};
 /// Pixel (row, col) covers [row, row+1) × [col, col+1); the optical axis passes through the
 /// image centre (42, 42). Square pixels, so the vertical field of view follows the horizontal.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct CameraModel {
     /// Horizontal field of view, rad. Default 90° (π/2).
     pub hfov: f32,

@@ -8,11 +8,13 @@ use serde::{Deserialize, Serialize};
 
 /// How the 12 network outputs become knots (DESIGN §3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct TrajectoryConfig {
     /// Time between knots, s. Knot k sits at k·knot_dt; default 0.5 (horizon 3 s).
     pub knot_dt: f32,
-    /// Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left. Default 5.25 (1.5 lanes).
+    /// Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left. Default 12:
+    /// in the ego frame a 100 m-radius turn bends the lane centre ≈ 8 m aside within a 3 s
+    /// horizon at 13 m/s, so 1.5 lanes (5.25 m) would force the car to crawl through turns.
     pub lateral_range: f32,
     /// Speed range: an output in [−1, 1] maps to [0, `speed_range`] m/s. Default 20.
     pub speed_range: f32,
@@ -20,7 +22,7 @@ pub struct TrajectoryConfig {
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
-        Self { knot_dt: 0.5, lateral_range: 5.25, speed_range: 20.0 }
+        Self { knot_dt: 0.5, lateral_range: 12.0, speed_range: 20.0 }
     }
 }
 
@@ -33,7 +35,7 @@ impl TrajectoryConfig {
 
 /// The safety cage's limits (DESIGN §4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SafetyLimits {
     /// Oldest acceptable observation relative to the step's clock, s. Default 0.25.
     pub max_observation_age: f32,

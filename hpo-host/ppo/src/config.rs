@@ -1,0 +1,288 @@
+//! [`TrainConfig`]: every hyperparameter, the network shape, the simulator and the safety
+//! limits, from TOML (unknown keys refused, missing keys defaulted), with presets.
+
+use egodrive_shared::{NetworkShape, SafetyLimits};
+use egodrive_sim::SimConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::loss::RatioMode;
+
+/// PPO hyperparameters, named as in Unity ML-Agents (the paper's names come from there).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Minibatch size. Default 512.
+    pub batch_size: usize,
+    /// Experiences per update; 0 means 20 × `batch_size` (ML-Agents' default ratio).
+    pub buffer_size: usize,
+    /// Steps after which an agent's experience is cut and bootstrapped. Default 128.
+    pub time_horizon: usize,
+    /// Discount γ. Default 0.99.
+    pub gamma: f32,
+    /// GAE λ. Default 0.95.
+    pub lambda: f32,
+    /// Passes over the buffer per update. Default 3.
+    pub num_epoch: usize,
+    /// Initial Adam learning rate, decayed linearly to ~0. Default 3e-4.
+    pub learning_rate: f64,
+    /// Initial entropy coefficient β, decayed linearly to 1e-5. Default 5e-3.
+    pub beta: f64,
+    /// Initial clip range ε, decayed linearly to 0.1. Default 0.2.
+    pub epsilon: f64,
+    /// Updates of a full run (paper: 300). Default 300.
+    pub max_updates: usize,
+    /// Stop when the best mean episode return has not improved for this many updates
+    /// (paper: about 50). Default 50.
+    pub patience: usize,
+    /// Per-dimension (ML-Agents) or joint (CleanRL/SB3) probability ratio.
+    pub ratio: RatioMode,
+    /// Adam's ε. Default 1e-8 (PyTorch/ML-Agents; burn's own default is 1e-5).
+    pub adam_epsilon: f32,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            batch_size: 512,
+            buffer_size: 0,
+            time_horizon: 128,
+            gamma: 0.99,
+            lambda: 0.95,
+            num_epoch: 3,
+            learning_rate: 3e-4,
+            beta: 5e-3,
+            epsilon: 0.2,
+            max_updates: 300,
+            patience: 50,
+            ratio: RatioMode::PerDimension,
+            adam_epsilon: 1e-8,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// The buffer size in force.
+    pub fn buffer(&self) -> usize {
+        if self.buffer_size == 0 { 20 * self.batch_size } else { self.buffer_size }
+    }
+}
+
+/// A whole training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Seeds the network initialisation, the action noise, minibatch shuffling and the simulator.
+    pub seed: u64,
+    /// PPO hyperparameters.
+    pub ppo: PpoConfig,
+    /// Network sizes.
+    pub network: NetworkShape,
+    /// The simulator.
+    pub sim: SimConfig,
+    /// The runtime's safety limits.
+    pub limits: SafetyLimits,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self::preset(Preset::Paper)
+    }
+}
+
+/// Named starting points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// Sized for 2 CPU cores and ≤ 15 minutes: 42×42 input, 64-unit heads.
+    Quick,
+    /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
+    Paper,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, ConfigError> {
+        match s {
+            "quick" => Ok(Preset::Quick),
+            "paper" => Ok(Preset::Paper),
+            other => Err(ConfigError { key: "preset", reason: format!("unknown preset `{other}` (quick, paper)") }),
+        }
+    }
+}
+
+/// A config value that cannot be used, named by its key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("config key `{key}`: {reason}")]
+pub struct ConfigError {
+    /// The offending key, dotted.
+    pub key: &'static str,
+    /// Why it cannot be used.
+    pub reason: String,
+}
+
+impl TrainConfig {
+    /// A preset.
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => Self {
+                seed: 1,
+                ppo: PpoConfig::default(),
+                network: NetworkShape::PAPER,
+                sim: SimConfig::default(),
+                limits: SafetyLimits::default(),
+            },
+            Preset::Quick => Self {
+                seed: 1,
+                ppo: PpoConfig {
+                    batch_size: 256,
+                    buffer_size: 4096,
+                    time_horizon: 64,
+                    max_updates: 200,
+                    patience: 60,
+                    ..PpoConfig::default()
+                },
+                network: NetworkShape {
+                    downsample: 2,
+                    actor_hidden: [64, 64],
+                    critic_hidden: [64, 64],
+                    ..NetworkShape::PAPER
+                },
+                sim: SimConfig { max_episode_steps: 600, ..SimConfig::default() },
+                limits: SafetyLimits::default(),
+            },
+        }
+    }
+
+    /// Sets one hyperparameter by its study name (the paper's six: `batch_size`,
+    /// `time_horizon`, `discount`, `learning_rate`, `num_epoch`, `beta`; also `gamma`,
+    /// `lambda`, `epsilon`, `buffer_size`). Integers must be whole numbers.
+    pub fn apply_hyperparameter(&mut self, name: &str, value: f64) -> Result<(), ConfigError> {
+        let whole = |key: &'static str| {
+            if value.fract() == 0.0 && value >= 0.0 && value < u32::MAX as f64 {
+                Ok(value as usize)
+            } else {
+                Err(ConfigError { key, reason: format!("must be a whole number, got {value}") })
+            }
+        };
+        let p = &mut self.ppo;
+        match name {
+            "batch_size" => p.batch_size = whole("ppo.batch_size")?,
+            "buffer_size" => p.buffer_size = whole("ppo.buffer_size")?,
+            "time_horizon" => p.time_horizon = whole("ppo.time_horizon")?,
+            "num_epoch" => p.num_epoch = whole("ppo.num_epoch")?,
+            "discount" | "gamma" => p.gamma = value as f32,
+            "lambda" => p.lambda = value as f32,
+            "learning_rate" => p.learning_rate = value,
+            "beta" => p.beta = value,
+            "epsilon" => p.epsilon = value,
+            other => {
+                return Err(ConfigError {
+                    key: "hyperparameter",
+                    reason: format!("the trainer has no hyperparameter {other:?}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Parses TOML.
+    pub fn from_toml(text: &str) -> Result<Self, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// Checks every value; the first bad key is named.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        let p = &self.ppo;
+        let bad = |key, reason: &str| Err(ConfigError { key, reason: reason.to_owned() });
+        if p.batch_size == 0 {
+            return bad("ppo.batch_size", "must be at least 1");
+        }
+        if p.buffer() < p.batch_size {
+            return bad("ppo.buffer_size", "must hold at least one minibatch");
+        }
+        if p.time_horizon == 0 {
+            return bad("ppo.time_horizon", "must be at least 1");
+        }
+        if !(p.gamma > 0.0 && p.gamma <= 1.0) {
+            return bad("ppo.gamma", "must be in (0, 1]");
+        }
+        if !(p.lambda >= 0.0 && p.lambda <= 1.0) {
+            return bad("ppo.lambda", "must be in [0, 1]");
+        }
+        if p.num_epoch == 0 {
+            return bad("ppo.num_epoch", "must be at least 1");
+        }
+        if !(p.learning_rate > 0.0 && p.learning_rate.is_finite()) {
+            return bad("ppo.learning_rate", "must be positive and finite");
+        }
+        if !(p.beta >= 0.0 && p.beta.is_finite()) {
+            return bad("ppo.beta", "must be non-negative and finite");
+        }
+        if !(p.epsilon > 0.0 && p.epsilon < 1.0) {
+            return bad("ppo.epsilon", "must be in (0, 1)");
+        }
+        if p.max_updates == 0 {
+            return bad("ppo.max_updates", "must be at least 1");
+        }
+        if !(p.adam_epsilon > 0.0) {
+            return bad("ppo.adam_epsilon", "must be positive");
+        }
+        if let Err(e) = self.network.validate() {
+            return Err(ConfigError { key: "network", reason: format!("{e:?}") });
+        }
+        if let Err(e) = self.sim.validate() {
+            return Err(ConfigError { key: "sim", reason: e.to_string() });
+        }
+        if !self.limits.is_valid() {
+            return bad("limits", "every limit must be positive and finite");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_the_buffer_defaults_to_twenty_batches() {
+        for p in [Preset::Quick, Preset::Paper] {
+            TrainConfig::preset(p).check().unwrap();
+        }
+        assert_eq!(TrainConfig::preset(Preset::Paper).ppo.buffer(), 20 * 512);
+    }
+
+    #[test]
+    fn a_bad_key_is_named() {
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.ppo.gamma = 1.5;
+        assert_eq!(c.check().unwrap_err().key, "ppo.gamma");
+        let e = TrainConfig::from_toml("[ppo]\nbatchsize = 3\n").unwrap_err();
+        assert!(e.to_string().contains("batchsize"), "{e}");
+    }
+
+    #[test]
+    fn study_names_map_onto_the_config() {
+        let mut c = TrainConfig::preset(Preset::Paper);
+        for (k, v) in [
+            ("batch_size", 1024.0),
+            ("time_horizon", 300.0),
+            ("discount", 0.95),
+            ("learning_rate", 1e-4),
+            ("num_epoch", 5.0),
+            ("beta", 1e-3),
+        ] {
+            c.apply_hyperparameter(k, v).unwrap();
+        }
+        assert_eq!((c.ppo.batch_size, c.ppo.time_horizon, c.ppo.num_epoch, c.ppo.buffer()), (1024, 300, 5, 20 * 1024));
+        assert_eq!((c.ppo.gamma, c.ppo.learning_rate, c.ppo.beta), (0.95, 1e-4, 1e-3));
+        assert_eq!(c.apply_hyperparameter("batch_size", 10.5).unwrap_err().key, "ppo.batch_size");
+        assert!(c.apply_hyperparameter("dropout", 0.1).is_err());
+    }
+
+    #[test]
+    fn toml_round_trips() {
+        let c = TrainConfig::preset(Preset::Quick);
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(TrainConfig::from_toml(&text).unwrap(), c);
+    }
+}

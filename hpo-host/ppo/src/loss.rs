@@ -1,0 +1,91 @@
+//! The PPO loss with ML-Agents semantics: per-dimension ratio (or joint, a switch),
+//! clipped surrogate, clipped value loss, entropy bonus.
+
+use burn::prelude::*;
+
+use crate::model::ActorCriticOutput;
+
+/// ½·ln(2π).
+const HALF_LN_TAU: f32 = 0.918_938_5;
+
+/// How the probability ratio is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RatioMode {
+    /// One ratio per action dimension, each clipped (ML-Agents).
+    PerDimension,
+    /// One ratio from the summed log-probabilities (CleanRL, SB3).
+    Joint,
+}
+
+/// A minibatch's learning targets.
+pub struct Targets {
+    /// Raw (unclamped) actions taken, `[batch, 12]`.
+    pub actions: Tensor<2>,
+    /// Per-dimension log-probabilities when acting, `[batch, 12]`.
+    pub old_log_prob: Tensor<2>,
+    /// Normalised advantages, `[batch]`.
+    pub advantages: Tensor<1>,
+    /// Value targets (λ-returns), `[batch]`.
+    pub returns: Tensor<1>,
+    /// Values when acting, `[batch]`.
+    pub old_values: Tensor<1>,
+}
+
+/// The scalar loss and its parts (the parts detached, for metrics).
+pub struct PpoLoss {
+    /// L_π + ½·L_v − β·H, to differentiate.
+    pub total: Tensor<1>,
+    /// Clipped surrogate loss.
+    pub policy: f32,
+    /// Clipped value loss.
+    pub value: f32,
+    /// Entropy of the Gaussian policy (summed over dimensions).
+    pub entropy: f32,
+    /// Approximate KL(old‖new), mean over the batch.
+    pub approx_kl: f32,
+    /// Share of ratios outside [1 − ε, 1 + ε].
+    pub clip_fraction: f32,
+}
+
+/// Per-dimension log-density of `actions` under N(mean, exp(log_std)²), `[batch, 12]`.
+pub fn log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>) -> Tensor<2> {
+    let log_std = log_std.unsqueeze_dim::<2>(0);
+    let z = (actions - mean) / log_std.clone().exp();
+    z.square().mul_scalar(-0.5) - log_std - HALF_LN_TAU
+}
+
+/// The PPO loss for one minibatch.
+pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mode: RatioMode) -> PpoLoss {
+    let logp = log_prob(t.actions, out.mean, out.log_std.clone());
+    let log_ratio = logp - t.old_log_prob;
+    let adv = t.advantages.unsqueeze_dim::<2>(1);
+    let (ratio, adv) = match mode {
+        RatioMode::PerDimension => (log_ratio.clone().exp(), adv),
+        RatioMode::Joint => (log_ratio.clone().sum_dim(1).exp(), adv),
+    };
+    let surr1 = ratio.clone() * adv.clone();
+    let surr2 = ratio.clone().clamp(1.0 - epsilon, 1.0 + epsilon) * adv;
+    let policy = surr1.min_pair(surr2).mean().neg();
+
+    let v = out.value;
+    let v_clipped = t.old_values.clone() + (v.clone() - t.old_values).clamp(-epsilon, epsilon);
+    let value = (t.returns.clone() - v).square().max_pair((t.returns - v_clipped).square()).mean();
+
+    // Gaussian entropy per dimension: ½·ln(2πe) + log σ, summed over dimensions.
+    let entropy = (out.log_std + (HALF_LN_TAU + 0.5)).sum();
+    let total = policy.clone() + value.clone().mul_scalar(0.5) - entropy.clone().mul_scalar(beta);
+
+    let scalar = |x: Tensor<1>| x.into_scalar::<f32>();
+    let approx_kl = scalar(log_ratio.clone().sum_dim(1).neg().mean());
+    let clipped = (ratio - 1.0).abs().greater_elem(epsilon).float();
+    let clip_fraction = scalar(clipped.mean());
+    PpoLoss {
+        total,
+        policy: scalar(policy.detach()),
+        value: scalar(value.detach()),
+        entropy: scalar(entropy.detach()),
+        approx_kl,
+        clip_fraction,
+    }
+}

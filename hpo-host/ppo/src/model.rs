@@ -1,0 +1,169 @@
+//! The actor-critic of DESIGN §4 in burn: the network the trainer differentiates. Acting
+//! never goes through it: the runtime acts, and a test proves both forward passes agree.
+//!
+//! Initialisation: burn's defaults (Kaiming-uniform weights with gain 1/√3, i.e.
+//! U(±1/√fan_in), the PyTorch convention ML-Agents inherits) and a state-independent
+//! log-std of [`INITIAL_LOG_STD`].
+
+use burn::module::Param;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use burn::tensor::activation::relu;
+use egodrive_shared::dims::{ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS};
+use egodrive_shared::network::TensorKind;
+use egodrive_shared::{NetworkShape, WeightFile};
+
+/// ML-Agents' clamp of the log standard deviation (the runtime applies the same).
+pub const LOG_STD_RANGE: (f32, f32) = (-20.0, 2.0);
+
+/// Initial log standard deviation of the policy.
+pub const INITIAL_LOG_STD: f32 = -1.0;
+
+/// The actor-critic of DESIGN §4.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    conv1: Conv2d,
+    conv2: Conv2d,
+    actor1: Linear,
+    actor2: Linear,
+    mean: Linear,
+    log_std: Param<Tensor<1>>,
+    critic1: Linear,
+    critic2: Linear,
+    value: Linear,
+}
+
+/// Outputs of one batched forward pass.
+pub struct ActorCriticOutput {
+    /// `[batch, 12]`
+    pub mean: Tensor<2>,
+    /// `[12]`, clamped
+    pub log_std: Tensor<1>,
+    /// `[batch]`
+    pub value: Tensor<1>,
+}
+
+impl ActorCritic {
+    /// A freshly initialised network of `shape`.
+    pub fn init(shape: &NetworkShape, device: &Device) -> Self {
+        let (c1, c2) = (shape.conv1_channels as usize, shape.conv2_channels as usize);
+        let [a1, a2] = shape.actor_hidden.map(usize::from);
+        let [k1, k2] = shape.critic_hidden.map(usize::from);
+        let flat = shape.flat_len();
+        Self {
+            conv1: Conv2dConfig::new([IMAGE_CHANNELS, c1], [CONV1_KERNEL; 2])
+                .with_stride([CONV1_STRIDE; 2])
+                .init(device),
+            conv2: Conv2dConfig::new([c1, c2], [CONV2_KERNEL; 2]).with_stride([CONV2_STRIDE; 2]).init(device),
+            actor1: LinearConfig::new(flat, a1).init(device),
+            actor2: LinearConfig::new(a1, a2).init(device),
+            mean: LinearConfig::new(a2, ACTION_DIM).init(device),
+            // σ ≈ 0.37: most early samples stay inside the [−1, 1] the cage clamps to (ML-Agents
+            // reaches a similar spread by clipping N(μ, 1) to ±3 and dividing by 3).
+            log_std: Param::from_tensor(Tensor::full([ACTION_DIM], INITIAL_LOG_STD, device)),
+            critic1: LinearConfig::new(flat, k1).init(device),
+            critic2: LinearConfig::new(k1, k2).init(device),
+            value: LinearConfig::new(k2, 1).init(device),
+        }
+    }
+
+    /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled).
+    pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
+        let x = relu(self.conv1.forward(images));
+        let x = relu(self.conv2.forward(x));
+        let [b, c, h, w] = x.dims();
+        // Flatten in HWC order, the runtime's layout.
+        let flat: Tensor<2> = x.permute([0, 2, 3, 1]).reshape([b, h * w * c]);
+        let a = relu(self.actor1.forward(flat.clone()));
+        let a = relu(self.actor2.forward(a));
+        let mean = self.mean.forward(a);
+        let v = relu(self.critic1.forward(flat));
+        let v = relu(self.critic2.forward(v));
+        let value = self.value.forward(v).reshape([b]);
+        let log_std = self.log_std.val().clamp(LOG_STD_RANGE.0, LOG_STD_RANGE.1);
+        ActorCriticOutput { mean, log_std, value }
+    }
+
+    /// Loads every parameter from a validated weight file.
+    pub fn from_weight_file(file: &WeightFile<'_>, device: &Device) -> Self {
+        let shape = *file.shape();
+        let mut m = Self::init(&shape, device);
+        let t = |kind: TensorKind| file.tensor(kind).to_vec();
+        let conv = |kind: TensorKind, k: usize, cin: usize, cout: usize| -> Param<Tensor<4>> {
+            // HWIO on file → OIHW in burn.
+            let hwio = Tensor::<4>::from_data(TensorData::new(t(kind), [k, k, cin, cout]), device);
+            Param::from_tensor(hwio.permute([3, 2, 0, 1]))
+        };
+        let dense = |kind: TensorKind, i: usize, o: usize| {
+            Param::from_tensor(Tensor::<2>::from_data(TensorData::new(t(kind), [i, o]), device))
+        };
+        let vector = |kind: TensorKind| {
+            let v = t(kind);
+            let n = v.len();
+            Param::from_tensor(Tensor::<1>::from_data(TensorData::new(v, [n]), device))
+        };
+        let (c1, c2) = (shape.conv1_channels as usize, shape.conv2_channels as usize);
+        let [a1, a2] = shape.actor_hidden.map(usize::from);
+        let [k1, k2] = shape.critic_hidden.map(usize::from);
+        let flat = shape.flat_len();
+        use TensorKind::*;
+        m.conv1.weight = conv(Conv1Weight, CONV1_KERNEL, IMAGE_CHANNELS, c1);
+        m.conv1.bias = Some(vector(Conv1Bias));
+        m.conv2.weight = conv(Conv2Weight, CONV2_KERNEL, c1, c2);
+        m.conv2.bias = Some(vector(Conv2Bias));
+        m.actor1.weight = dense(ActorFc1Weight, flat, a1);
+        m.actor1.bias = Some(vector(ActorFc1Bias));
+        m.actor2.weight = dense(ActorFc2Weight, a1, a2);
+        m.actor2.bias = Some(vector(ActorFc2Bias));
+        m.mean.weight = dense(ActorMeanWeight, a2, ACTION_DIM);
+        m.mean.bias = Some(vector(ActorMeanBias));
+        m.log_std = vector(ActorLogStd);
+        m.critic1.weight = dense(CriticFc1Weight, flat, k1);
+        m.critic1.bias = Some(vector(CriticFc1Bias));
+        m.critic2.weight = dense(CriticFc2Weight, k1, k2);
+        m.critic2.bias = Some(vector(CriticFc2Bias));
+        m.value.weight = dense(CriticValueWeight, k2, 1);
+        m.value.bias = Some(vector(CriticValueBias));
+        m
+    }
+}
+
+impl ActorCritic {
+    /// Exports every parameter in the weight-file layouts (conv HWIO, dense IO).
+    pub fn to_weight_file(
+        &self,
+        shape: &NetworkShape,
+        meta: &egodrive_shared::weights::PolicyMetadata,
+    ) -> Result<Vec<u8>, egodrive_shared::weights::EncodeError> {
+        fn data<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+            t.into_data().try_to_vec::<f32>().unwrap_or_default()
+        }
+        let conv = |p: &Param<Tensor<4>>| data(p.val().permute([2, 3, 1, 0]));
+        let bias = |b: &Option<Param<Tensor<1>>>| b.as_ref().map(|p| data(p.val())).unwrap_or_default();
+        use TensorKind::*;
+        let tensors: Vec<(TensorKind, Vec<f32>)> = vec![
+            (Conv1Weight, conv(&self.conv1.weight)),
+            (Conv1Bias, bias(&self.conv1.bias)),
+            (Conv2Weight, conv(&self.conv2.weight)),
+            (Conv2Bias, bias(&self.conv2.bias)),
+            (ActorFc1Weight, data(self.actor1.weight.val())),
+            (ActorFc1Bias, bias(&self.actor1.bias)),
+            (ActorFc2Weight, data(self.actor2.weight.val())),
+            (ActorFc2Bias, bias(&self.actor2.bias)),
+            (ActorMeanWeight, data(self.mean.weight.val())),
+            (ActorMeanBias, bias(&self.mean.bias)),
+            (ActorLogStd, data(self.log_std.val())),
+            (CriticFc1Weight, data(self.critic1.weight.val())),
+            (CriticFc1Bias, bias(&self.critic1.bias)),
+            (CriticFc2Weight, data(self.critic2.weight.val())),
+            (CriticFc2Bias, bias(&self.critic2.bias)),
+            (CriticValueWeight, data(self.value.weight.val())),
+            (CriticValueBias, bias(&self.value.bias)),
+        ];
+        egodrive_shared::weights::encode(shape, meta, |k| {
+            tensors.iter().find(|(t, _)| *t == k).map_or(&[][..], |(_, v)| v)
+        })
+    }
+}

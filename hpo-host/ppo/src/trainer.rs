@@ -1,0 +1,307 @@
+//! The PPO loop: rollouts through the runtime, segments, updates, schedules, early stop.
+//!
+//! Choices the paper leaves open, as made here (ML-Agents defaults unless noted):
+//! - ratio per action dimension, each clipped (switch: `ppo.ratio = "joint"`);
+//! - advantages normalised over the whole buffer before the epochs;
+//! - no gradient clipping (ML-Agents has none);
+//! - observations scaled to [0, 1] (byte / 255), nothing else;
+//! - the sampled action is stored unclamped (the log-probability is of what was sampled);
+//!   the runtime's safety cage clamps what is executed;
+//! - a final minibatch smaller than half a batch is dropped.
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::dims::ACTION_DIM;
+use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+use egodrive_shared::{Command, Observation, SafetyRule};
+use egodrive_sim::VecEnv;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages};
+use crate::config::TrainConfig;
+use crate::loss::{Targets, ppo_loss};
+use crate::model::ActorCritic;
+use crate::schedule::LinearSchedule;
+
+/// Why training could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The config was refused.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// The simulator refused its config or a step.
+    #[error("simulator: {0}")]
+    Sim(#[from] egodrive_sim::SimError),
+    /// The exported policy did not encode.
+    #[error("exporting the policy: {0}")]
+    Export(#[from] egodrive_shared::weights::EncodeError),
+    /// The runtime refused the exported policy.
+    #[error("the runtime refused the exported policy: {0}")]
+    Runtime(egodrive_runtime::LoadError),
+    /// A truncated step came without its final observation.
+    #[error("a truncated episode of agent {agent} carried no final observation")]
+    MissingFinalObservation {
+        /// The agent.
+        agent: usize,
+    },
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct TrainReport {
+    /// One row per update.
+    pub metrics: Vec<UpdateMetrics>,
+    /// Best mean episode return of an update (the study's objective, as in the paper).
+    pub best_return: f32,
+    /// The update that reached it.
+    pub best_update: usize,
+    /// The weight file of the policy that collected that update's episodes.
+    pub best_policy: Vec<u8>,
+    /// The weight file after the last update.
+    pub final_policy: Vec<u8>,
+    /// Whether early stopping ended the run.
+    pub stopped_early: bool,
+}
+
+/// One row of the per-update metrics.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[allow(missing_docs)] // each field is the metric its name says; units in the CSV header
+pub struct UpdateMetrics {
+    pub update: usize,
+    pub env_steps: u64,
+    pub episodes: usize,
+    pub mean_return: f32,
+    pub std_return: f32,
+    pub max_return: f32,
+    pub mean_length: f32,
+    pub policy_loss: f32,
+    pub value_loss: f32,
+    pub entropy: f32,
+    pub approx_kl: f32,
+    pub clip_fraction: f32,
+    pub learning_rate: f64,
+    pub beta: f64,
+    pub epsilon: f64,
+    pub reject_rate: f32,
+    pub intervention_rate: f32,
+    pub steps_per_second: f32,
+}
+
+/// CHW bytes of the network input (nearest-neighbour downsampling, like the runtime).
+pub fn network_input(obs: &Observation, downsample: usize) -> Vec<u8> {
+    let d = downsample.max(1);
+    let side = 84 / d;
+    let mut out = vec![0u8; 3 * side * side];
+    for r in 0..side {
+        for c in 0..side {
+            let rgb = obs.image.rgb(r * d + d / 2, c * d + d / 2).unwrap_or([0; 3]);
+            for ch in 0..3 {
+                out[ch * side * side + r * side + c] = rgb[ch];
+            }
+        }
+    }
+    out
+}
+
+/// Trains a policy with `cfg`; `on_update` sees each update's metrics as they come.
+pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Result<TrainReport, TrainError> {
+    cfg.check()?;
+    let device = Device::flex().autodiff();
+    device.seed(cfg.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut model = ActorCritic::init(&cfg.network, &device);
+    let mut optim = AdamConfig::new().with_epsilon(cfg.ppo.adam_epsilon).init();
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    env.reset(cfg.seed);
+    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let p = &cfg.ppo;
+    let total = p.max_updates as u64;
+    let lr = LinearSchedule { start: p.learning_rate, end: 1e-10, steps: total };
+    let beta = LinearSchedule { start: p.beta, end: 1e-5, steps: total };
+    let eps = LinearSchedule { start: p.epsilon, end: 0.1, steps: total };
+    let d = cfg.network.downsample as usize;
+    let side = cfg.network.input_side();
+    let n = env.len();
+    let buffer_size = p.buffer();
+    let mut seg = Segmenter::new(n, p.time_horizon, p.gamma, p.lambda);
+    let mut cmds = vec![Command::default(); n];
+    let mut report = TrainReport {
+        metrics: vec![],
+        best_return: f32::NEG_INFINITY,
+        best_update: 0,
+        best_policy: vec![],
+        final_policy: vec![],
+        stopped_early: false,
+    };
+    let mut env_steps = 0u64;
+    let mut since_best = 0;
+    let export = |model: &ActorCritic, update: usize| {
+        model.valid().to_weight_file(
+            &cfg.network,
+            &PolicyMetadata {
+                run_id: format!("ppo-seed-{}", cfg.seed),
+                seed: cfg.seed,
+                update: update as u32,
+                hyperparameters: vec![
+                    ("batch_size".into(), p.batch_size as f64),
+                    ("buffer_size".into(), buffer_size as f64),
+                    ("time_horizon".into(), p.time_horizon as f64),
+                    ("gamma".into(), p.gamma as f64),
+                    ("lambda".into(), p.lambda as f64),
+                    ("num_epoch".into(), p.num_epoch as f64),
+                    ("learning_rate".into(), p.learning_rate),
+                    ("beta".into(), p.beta),
+                    ("epsilon".into(), p.epsilon),
+                ],
+            },
+        )
+    };
+    for update in 0..p.max_updates {
+        let started = std::time::Instant::now();
+        let policy_bytes = export(&model, update)?;
+        let weights = AlignedBytes::from_slice(&policy_bytes);
+        let mut rt = Runtime::new(&weights, rt_cfg).map_err(TrainError::Runtime)?;
+        let mut buffer: Vec<Experience> = Vec::with_capacity(buffer_size + n * p.time_horizon);
+        let (mut returns, mut lengths) = (vec![], vec![]);
+        let (mut rejects, mut interventions, mut decisions) = (0u64, 0u64, 0u64);
+        let value_of = |rt: &mut Runtime, obs: &Observation| {
+            let mut c = Command::default();
+            rt.step(obs, Mode::Deterministic, obs.header.timestamp_ns, &mut c);
+            c.policy.value
+        };
+        while buffer.len() < buffer_size {
+            let mut inputs = Vec::with_capacity(n);
+            for (obs, cmd) in env.observations().iter().zip(cmds.iter_mut()) {
+                let noise: [f32; ACTION_DIM] = core::array::from_fn(|_| rng.sample(StandardNormal));
+                rt.step(obs, Mode::Sampled(noise), obs.header.timestamp_ns, cmd);
+                // Clamping the sampled action is routine; any other rule acting is an intervention.
+                let mut flags = cmd.safety.flags;
+                flags.0 &= !(SafetyRule::ActionClamped as u32);
+                if !flags.is_empty() {
+                    interventions += 1;
+                }
+                inputs.push(network_input(obs, d));
+            }
+            let steps = env.step(&cmds)?.to_vec();
+            env_steps += n as u64;
+            for (i, (st, input)) in steps.iter().zip(inputs).enumerate() {
+                decisions += 1;
+                if !st.controller.is_accepted() {
+                    rejects += 1;
+                }
+                let boundary = if st.terminated {
+                    Boundary::Terminal
+                } else if st.truncated {
+                    let fin =
+                        st.final_observation.as_deref().ok_or(TrainError::MissingFinalObservation { agent: i })?;
+                    Boundary::TimeOut(value_of(&mut rt, fin))
+                } else {
+                    Boundary::Continue
+                };
+                let cuts = matches!(boundary, Boundary::Continue) && seg.open_len(i) + 1 >= p.time_horizon;
+                let next_value = match env.observations().get(i) {
+                    Some(next) if cuts => value_of(&mut rt, next),
+                    _ => 0.0,
+                };
+                if st.done() {
+                    returns.push(st.episode_return);
+                    lengths.push(st.episode_steps as f32);
+                }
+                let c = &cmds[i].policy;
+                let step =
+                    Step { input, action: c.raw_action, log_prob: c.log_prob, value: c.value, reward: st.reward };
+                seg.push(i, step, boundary, next_value, &mut buffer);
+            }
+        }
+        normalise_advantages(&mut buffer);
+        let (lr_now, beta_now, eps_now) = (lr.at(update as u64), beta.at(update as u64), eps.at(update as u64));
+        let mut idx: Vec<usize> = (0..buffer.len()).collect();
+        let mut sums = [0.0f32; 5];
+        let mut batches = 0.0f32;
+        for _ in 0..p.num_epoch {
+            idx.shuffle(&mut rng);
+            for chunk in idx.chunks(p.batch_size) {
+                if chunk.len() < p.batch_size.div_ceil(2) {
+                    continue;
+                }
+                let b = chunk.len();
+                let mut x = Vec::with_capacity(b * 3 * side * side);
+                let (mut a, mut olp) = (Vec::with_capacity(b * ACTION_DIM), Vec::with_capacity(b * ACTION_DIM));
+                let (mut adv, mut ret, mut ov) = (Vec::with_capacity(b), Vec::with_capacity(b), Vec::with_capacity(b));
+                for e in chunk.iter().filter_map(|&k| buffer.get(k)) {
+                    x.extend(e.step.input.iter().map(|v| *v as f32 / 255.0));
+                    a.extend(e.step.action);
+                    olp.extend(e.step.log_prob);
+                    adv.push(e.advantage);
+                    ret.push(e.target);
+                    ov.push(e.step.value);
+                }
+                let images = Tensor::<4>::from_data(TensorData::new(x, [b, 3, side, side]), &device);
+                let t = Targets {
+                    actions: Tensor::from_data(TensorData::new(a, [b, ACTION_DIM]), &device),
+                    old_log_prob: Tensor::from_data(TensorData::new(olp, [b, ACTION_DIM]), &device),
+                    advantages: Tensor::from_data(TensorData::new(adv, [b]), &device),
+                    returns: Tensor::from_data(TensorData::new(ret, [b]), &device),
+                    old_values: Tensor::from_data(TensorData::new(ov, [b]), &device),
+                };
+                let loss = ppo_loss(model.forward(images), t, eps_now as f32, beta_now as f32, p.ratio);
+                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                model = optim.step(lr_now, model, grads);
+                for (s, v) in
+                    sums.iter_mut().zip([loss.policy, loss.value, loss.entropy, loss.approx_kl, loss.clip_fraction])
+                {
+                    *s += v;
+                }
+                batches += 1.0;
+            }
+        }
+        let [pl, vl, ent, kl, cf] = sums.map(|s| s / batches.max(1.0));
+        let mean = |v: &[f32]| if v.is_empty() { f32::NAN } else { v.iter().sum::<f32>() / v.len() as f32 };
+        let mr = mean(&returns);
+        let sr = if returns.len() > 1 {
+            (returns.iter().map(|r| (r - mr).powi(2)).sum::<f32>() / returns.len() as f32).sqrt()
+        } else {
+            0.0
+        };
+        let m = UpdateMetrics {
+            update,
+            env_steps,
+            episodes: returns.len(),
+            mean_return: mr,
+            std_return: sr,
+            max_return: returns.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+            mean_length: mean(&lengths),
+            policy_loss: pl,
+            value_loss: vl,
+            entropy: ent,
+            approx_kl: kl,
+            clip_fraction: cf,
+            learning_rate: lr_now,
+            beta: beta_now,
+            epsilon: eps_now,
+            reject_rate: rejects as f32 / decisions.max(1) as f32,
+            intervention_rate: interventions as f32 / decisions.max(1) as f32,
+            steps_per_second: buffer.len() as f32 / started.elapsed().as_secs_f32(),
+        };
+        log::info!("update {update}: mean return {mr:.2} over {} episodes", returns.len());
+        on_update(&m);
+        report.metrics.push(m);
+        if mr.is_finite() && mr > report.best_return {
+            (report.best_return, report.best_update, report.best_policy) = (mr, update, policy_bytes);
+            since_best = 0;
+        } else {
+            since_best += 1;
+            if since_best >= p.patience {
+                report.stopped_early = true;
+                break;
+            }
+        }
+    }
+    report.final_policy = export(&model, report.metrics.len())?;
+    Ok(report)
+}

@@ -1,0 +1,116 @@
+#[path = "../../../runtime/tests/support/mod.rs"]
+mod support;
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use egodrive_ppo::ActorCritic;
+use egodrive_ppo::loss::{RatioMode, Targets, log_prob, ppo_loss};
+use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+use egodrive_shared::{CameraModel, Command, WeightFile};
+
+fn input(obs: &egodrive_shared::Observation, d: usize) -> Vec<f32> {
+    let side = 84 / d;
+    let mut chw = vec![0f32; 3 * side * side];
+    for r in 0..side {
+        for c in 0..side {
+            let rgb = obs.image.rgb(r * d + d / 2, c * d + d / 2).unwrap();
+            for ch in 0..3 {
+                chw[ch * side * side + r * side + c] = rgb[ch] as f32 / 255.0;
+            }
+        }
+    }
+    chw
+}
+
+#[test]
+fn export_round_trips_and_log_probs_match_the_runtime() {
+    let device = Device::flex().autodiff();
+    let shape = support::SMALL;
+    let model = ActorCritic::init(&shape, &device);
+    let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    let back = ActorCritic::from_weight_file(&WeightFile::parse(&bytes).unwrap(), &device);
+    let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
+    let cam = CameraModel::default();
+    let (mut xs, mut acts, mut lps) = (vec![], vec![], vec![]);
+    for (i, obstacle) in [None, Some((10.0, 0.0)), Some((20.0, -2.0)), None].into_iter().enumerate() {
+        let obs = support::observation(support::road_scene(&cam, obstacle), 8.0);
+        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
+        let mut cmd = Command::default();
+        rt.step(&obs, Mode::Sampled(noise), obs.header.timestamp_ns, &mut cmd);
+        xs.extend(input(&obs, 2));
+        acts.extend(cmd.policy.raw_action);
+        lps.extend(cmd.policy.log_prob);
+    }
+    let b = 4;
+    let x = Tensor::<4>::from_data(TensorData::new(xs, [b, 3, 42, 42]), &device);
+    let a = Tensor::<2>::from_data(TensorData::new(acts, [b, 12]), &device);
+    for m in [&model, &back] {
+        let out = m.forward(x.clone());
+        let lp: Vec<f32> = log_prob(a.clone(), out.mean, out.log_std).into_data().try_to_vec::<f32>().unwrap();
+        let diff = lp.iter().zip(&lps).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        println!("max |Δ log-prob| {diff:e}");
+        assert!(diff < 1e-4);
+    }
+}
+
+#[test]
+fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
+    let device = Device::flex().autodiff();
+    device.seed(1);
+    let shape = support::SMALL;
+    let mut model = ActorCritic::init(&shape, &device);
+    let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
+    let b = 8;
+    let x = Tensor::<4>::random([b, 3, 42, 42], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
+    let acts = Tensor::<2>::random([b, 12], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let old = model.valid().forward(x.clone().inner());
+    let old_lp = log_prob(acts.clone().inner(), old.mean, old.log_std);
+    let targets = || Targets {
+        actions: acts.clone(),
+        old_log_prob: Tensor::from_inner(old_lp.clone()),
+        advantages: Tensor::from_data(
+            TensorData::new(vec![1.0f32, -1.0, 0.5, -0.5, 2.0, -2.0, 0.1, -0.1], [b]),
+            &device,
+        ),
+        returns: Tensor::from_data(TensorData::new(vec![1.0f32; 8], [b]), &device),
+        old_values: Tensor::from_inner(old.value.clone()),
+    };
+    let first = ppo_loss(model.forward(x.clone()), targets(), 0.2, 1e-3, RatioMode::PerDimension);
+    assert!(first.clip_fraction == 0.0 && first.approx_kl.abs() < 1e-6, "ratio 1 before any update");
+    let before = first.total.clone().into_scalar::<f32>();
+    let grads = GradientsParams::from_grads(first.total.backward(), &model);
+    model = optim.step(3e-4, model, grads);
+    let after = ppo_loss(model.forward(x), targets(), 0.2, 1e-3, RatioMode::PerDimension).total.into_scalar::<f32>();
+    println!("loss {before} → {after}");
+    assert!(after < before);
+}
+
+#[test]
+fn metrics_go_to_a_csv_pandas_can_read_and_an_svg() {
+    use egodrive_ppo::metrics::{MetricsLog, learning_curve_svg};
+    let dir = std::env::temp_dir().join(format!("egodrive-metrics-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rows: Vec<egodrive_ppo::UpdateMetrics> = (0..5)
+        .map(|u| egodrive_ppo::UpdateMetrics {
+            update: u,
+            env_steps: 1000 * u as u64,
+            mean_return: u as f32,
+            std_return: 0.5,
+            ..Default::default()
+        })
+        .collect();
+    let mut log = MetricsLog::create(&dir.join("metrics.csv")).unwrap();
+    for r in &rows {
+        log.append(r).unwrap();
+    }
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("update,env_steps,episodes,mean_return"));
+    assert_eq!(lines.count(), 5);
+    learning_curve_svg(&rows, "test", &dir.join("curve.svg")).unwrap();
+    let svg = std::fs::read_to_string(dir.join("curve.svg")).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("polyline"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,377 @@
+//! Argument parsing and the subcommands' wiring; the logic lives in the library.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use egodrive_hpo::bench::{self, BenchObjective, BenchSettings};
+use egodrive_hpo::engine::OptimizerSettings;
+use egodrive_hpo::objective::{CommandObjective, TrialInput, TrialOutput};
+use egodrive_hpo::proposal::{BatchStrategy, Lie};
+use egodrive_hpo::space::SearchSpaceSpec;
+use egodrive_hpo::storage::{self, SqliteStore, StudyStore};
+use egodrive_hpo::study::{self, Preset, StudySpec};
+use egodrive_hpo::synthetic::{SyntheticFunction, SyntheticObjective};
+use std::io::{Read, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "egodrive-hpo", version, about = "EGO hyperparameter study for egodrive")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Optimiser benchmarks (JSON on stdout).
+    #[command(subcommand)]
+    Bench(BenchCmd),
+    /// Run (or resume) a study: initial design, then EGO, trials in child processes.
+    Study(StudyArgs),
+    /// List a study's trials (table or CSV).
+    Trials(TrialsArgs),
+    /// Evaluate a synthetic function on the trial JSON read from stdin (a study's trial child).
+    EvalSynthetic(EvalSyntheticArgs),
+    /// Train a PPO policy: metrics CSV, best/final policy, learning curve in --out.
+    Train(TrainArgs),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// The training config (TOML: every hyperparameter, sim and reward setting, seed).
+    #[arg(long, conflicts_with = "preset")]
+    config: Option<PathBuf>,
+    /// A named config instead of a file: quick, paper.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Output folder (default: runs/train, or runs/trial-N with --trial).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override the number of updates.
+    #[arg(long)]
+    updates: Option<usize>,
+    /// Run as a study trial: read the trial JSON from stdin, apply its hyperparameters and
+    /// seed, and print the objective JSON as the last stdout line.
+    #[arg(long)]
+    trial: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct StudyArgs {
+    /// The study file (TOML).
+    #[arg(long, conflicts_with = "preset")]
+    config: Option<PathBuf>,
+    /// A named study instead of a file.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// The study's SQLite file (default: <name>.sqlite next to the study file, or in the current directory).
+    #[arg(long)]
+    storage: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct TrialsArgs {
+    /// The study's SQLite file.
+    #[arg(long)]
+    study: PathBuf,
+    /// Write CSV instead of a table.
+    #[arg(long)]
+    csv: bool,
+    /// Write to this file instead of stdout.
+    #[arg(long)]
+    output: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Repeated seeded EGO runs on a synthetic or command objective.
+    Optimizer(OptimizerArgs),
+    /// One cold GP fit and one q-point proposal at given sizes.
+    Timing(TimingArgs),
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum StrategyArg {
+    KrigingBeliever,
+    ClMin,
+    ClMean,
+    ClMax,
+    Qei,
+}
+
+impl StrategyArg {
+    fn to_strategy(self, samples: usize) -> BatchStrategy {
+        match self {
+            StrategyArg::KrigingBeliever => BatchStrategy::KrigingBeliever,
+            StrategyArg::ClMin => BatchStrategy::ConstantLiar { lie: Lie::Min },
+            StrategyArg::ClMean => BatchStrategy::ConstantLiar { lie: Lie::Mean },
+            StrategyArg::ClMax => BatchStrategy::ConstantLiar { lie: Lie::Max },
+            StrategyArg::Qei => BatchStrategy::MonteCarloQei { samples },
+        }
+    }
+}
+
+#[derive(Args)]
+struct OptimizerArgs {
+    /// Synthetic function (ignored with --command).
+    #[arg(long, value_enum, default_value = "hartmann6")]
+    function: SyntheticFunction,
+    /// Additive noise sd on the synthetic function.
+    #[arg(long, default_value_t = 0.0)]
+    noise_sd: f64,
+    /// A command objective instead (protocol: see `egodrive_hpo::objective`); needs --space.
+    #[arg(long, num_args = 1.., allow_hyphen_values = true)]
+    command: Option<Vec<String>>,
+    /// The search space of the command objective (TOML with [[parameter]] tables).
+    #[arg(long)]
+    space: Option<PathBuf>,
+    /// Initial design size.
+    #[arg(long, default_value_t = 20)]
+    init: usize,
+    /// EGO iterations.
+    #[arg(long, default_value_t = 40)]
+    iters: usize,
+    /// Batch size q.
+    #[arg(long, default_value_t = 4)]
+    q: usize,
+    /// Number of seeded runs.
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    seed_offset: u64,
+    /// Batch strategy.
+    #[arg(long, value_enum, default_value = "kriging-believer")]
+    strategy: StrategyArg,
+    /// Monte-Carlo samples of qEI.
+    #[arg(long, default_value_t = 512)]
+    mc_samples: usize,
+    /// Count runs below this (default: −3.2 for hartmann6, 0.4 for branin).
+    #[arg(long)]
+    threshold: Option<f64>,
+}
+
+#[derive(Args)]
+struct TimingArgs {
+    /// Function giving the data.
+    #[arg(long, value_enum, default_value = "hartmann6")]
+    function: SyntheticFunction,
+    /// Points for the cold-fit probe.
+    #[arg(long, default_value_t = 400)]
+    fit_points: usize,
+    /// Points for the proposal probe.
+    #[arg(long, default_value_t = 380)]
+    propose_points: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 4)]
+    q: usize,
+    /// Batch strategy.
+    #[arg(long, value_enum, default_value = "kriging-believer")]
+    strategy: StrategyArg,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Args)]
+struct EvalSyntheticArgs {
+    #[arg(long, value_enum)]
+    function: SyntheticFunction,
+    #[arg(long, default_value_t = 0.0)]
+    noise_sd: f64,
+    /// Sleep this long before answering (tests, demos).
+    #[arg(long, default_value_t = 0)]
+    delay_ms: u64,
+}
+
+/// Parses the command line and runs the subcommand.
+pub fn run() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Bench(BenchCmd::Optimizer(a)) => bench_optimizer(a),
+        Cmd::Bench(BenchCmd::Timing(a)) => bench_timing(a),
+        Cmd::Study(a) => study(a),
+        Cmd::Trials(a) => trials(a),
+        Cmd::EvalSynthetic(a) => eval_synthetic(a),
+        Cmd::Train(a) => train(a),
+    }
+}
+
+fn study(a: StudyArgs) -> Result<ExitCode> {
+    let (spec, dir) = match (&a.config, a.preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            let spec = StudySpec::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
+            (spec, path.parent().map(|p| p.to_path_buf()).unwrap_or_default())
+        }
+        (None, Some(p)) => (p.spec(), PathBuf::from(".")),
+        (None, None) => bail!("give --config FILE or --preset NAME"),
+    };
+    let plan = spec.check()?;
+    let path = a.storage.clone().unwrap_or_else(|| dir.join(format!("{}.sqlite", plan.name)));
+    let mut store = SqliteStore::open(&path)?;
+    let exe = std::env::current_exe().context("locating the egodrive-hpo executable")?;
+    let bar = if a.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(plan.total as u64) };
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} done, {msg} [{elapsed_precise}]")?);
+    let last = study::run(&mut store, &plan, &path, &exe, |p| {
+        bar.set_position(p.finished as u64);
+        let best = p.best.map(|b| format!("{b:.6}")).unwrap_or_else(|| "-".into());
+        bar.set_message(format!("{} running, {} failed, best {best}, phase {:?}", p.running, p.failed, p.phase));
+    })?;
+    bar.finish_and_clear();
+    let best = last.best.map(|b| b.to_string()).unwrap_or_else(|| "none".into());
+    println!(
+        "study {} finished: {} trials ({} failed), best {best}; storage {}",
+        plan.name,
+        last.finished,
+        last.failed,
+        path.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn trials(a: TrialsArgs) -> Result<ExitCode> {
+    if !a.study.exists() {
+        bail!("{} does not exist", a.study.display());
+    }
+    let store = SqliteStore::open(&a.study)?;
+    let header = store.header()?.with_context(|| format!("{} holds no study", a.study.display()))?;
+    let trials = store.trials()?;
+    let mut out: Box<dyn std::io::Write> = match &a.output {
+        Some(p) => Box::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    if a.csv {
+        storage::write_csv(&mut out, &header.space, &trials)?;
+    } else {
+        let names: Vec<&str> = header.space.parameters().iter().map(|p| p.name.as_str()).collect();
+        writeln!(out, "{:>5} {:>8} {:>9} {:>14}  {}", "#", "phase", "state", "value", names.join("  "))?;
+        for t in &trials {
+            let v = t.value.map(|v| format!("{v:.6}")).unwrap_or_else(|| "-".into());
+            let params: Vec<String> = t.params.iter().map(|p| format!("{p:.4e}")).collect();
+            let phase = format!("{:?}", t.phase).to_lowercase();
+            let state = format!("{:?}", t.state).to_lowercase();
+            writeln!(out, "{:>5} {:>8} {:>9} {:>14}  {}", t.number, phase, state, v, params.join("  "))?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn optimizer_config(strategy: StrategyArg, samples: usize) -> Result<egodrive_hpo::engine::OptimizerConfig> {
+    Ok(OptimizerSettings { strategy: strategy.to_strategy(samples), ..OptimizerSettings::default() }.check()?)
+}
+
+fn bench_optimizer(a: OptimizerArgs) -> Result<ExitCode> {
+    let config = optimizer_config(a.strategy, a.mc_samples)?;
+    let (obj, space) = match &a.command {
+        Some(cmd) => {
+            let path = a.space.as_ref().context("--command needs --space FILE")?;
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            let spec: SearchSpaceSpec = toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+            let (program, args) = cmd.split_first().context("--command needs a program")?;
+            let c = CommandObjective {
+                program: program.into(),
+                args: args.to_vec(),
+                env: Default::default(),
+                timeout: None,
+            };
+            (BenchObjective::Command(c), spec.check()?)
+        }
+        None => (
+            BenchObjective::Synthetic(SyntheticObjective { function: a.function, noise_sd: a.noise_sd }),
+            a.function.space().check()?,
+        ),
+    };
+    let threshold = a.threshold.unwrap_or(match a.function {
+        SyntheticFunction::Hartmann6 => -3.2,
+        SyntheticFunction::Branin => 0.4,
+    });
+    let settings =
+        BenchSettings { init: a.init, iters: a.iters, q: a.q, seeds: a.seeds, seed_offset: a.seed_offset, threshold };
+    let bar = indicatif::ProgressBar::new(a.seeds);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}")?);
+    let report = bench::run_benchmark(&obj, &space, &config, &settings, |seed, best| {
+        bar.inc(1);
+        bar.set_message(format!("seed {seed}: best {best:.5}"));
+    })?;
+    bar.finish_and_clear();
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_timing(a: TimingArgs) -> Result<ExitCode> {
+    let config = optimizer_config(a.strategy, 512)?;
+    let report = bench::run_timing(a.function, &config, a.fit_points, a.propose_points, a.q, a.seed)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn eval_synthetic(a: EvalSyntheticArgs) -> Result<ExitCode> {
+    let mut text = String::new();
+    std::io::stdin().read_to_string(&mut text).context("reading the trial from stdin")?;
+    let input: TrialInput = serde_json::from_str(&text).context("parsing the trial JSON")?;
+    let space = a.function.space().check()?;
+    let mut x = Vec::with_capacity(space.dim());
+    for p in space.parameters() {
+        let v = input.params.get(&p.name).and_then(|v| v.as_f64());
+        match v {
+            Some(v) => x.push(v),
+            None => bail!("trial JSON has no numeric parameter {:?}", p.name),
+        }
+    }
+    std::thread::sleep(Duration::from_millis(a.delay_ms));
+    let value = SyntheticObjective { function: a.function, noise_sd: a.noise_sd }.eval(&x, input.seed)?;
+    println!("{}", serde_json::to_string(&TrialOutput { value, curve: vec![value] })?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn train(a: TrainArgs) -> Result<ExitCode> {
+    let mut cfg = match (&a.config, &a.preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
+        (None, None) => bail!("give --config FILE or --preset NAME"),
+    };
+    if let Some(n) = a.updates {
+        cfg.ppo.max_updates = n;
+    }
+    let mut out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs/train"));
+    if a.trial {
+        let mut text = String::new();
+        std::io::stdin().read_to_string(&mut text).context("reading the trial from stdin")?;
+        let input: TrialInput = serde_json::from_str(&text).context("parsing the trial JSON")?;
+        for (name, value) in &input.params {
+            let v = value.as_f64().with_context(|| format!("trial parameter {name:?} is not a number"))?;
+            cfg.apply_hyperparameter(name, v)?;
+        }
+        cfg.seed = input.seed;
+        if a.out.is_none() {
+            out = PathBuf::from(format!("runs/trial-{}", input.trial));
+        }
+    }
+    cfg.check()?;
+    let report = egodrive_ppo::run::train_to_dir(&cfg, &out, a.quiet || a.trial)?;
+    if a.trial {
+        let curve = report.metrics.iter().map(|m| m.mean_return as f64).collect();
+        println!("{}", serde_json::to_string(&TrialOutput { value: report.best_return as f64, curve })?);
+    } else {
+        println!(
+            "best mean return {:.2} at update {} ({} updates{}); files in {}",
+            report.best_return,
+            report.best_update,
+            report.metrics.len(),
+            if report.stopped_early { ", stopped early" } else { "" },
+            out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

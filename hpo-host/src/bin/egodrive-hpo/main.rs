@@ -1,0 +1,18 @@
+//! `egodrive-hpo`: the EGO hyperparameter study, its trial children and the optimiser benchmark.
+//!
+//! Exit codes: 0 success, 1 error, 2 usage error (clap).
+
+mod cli;
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    match cli::run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

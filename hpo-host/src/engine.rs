@@ -1,0 +1,531 @@
+//! The ask/tell optimiser: it proposes points and is told results, and never calls an
+//! objective itself, so a study runner, a benchmark or a test can drive it.
+//!
+//! The engine works in the minimisation convention on the unit cube: a maximised objective is
+//! negated when told. Each `ask` fits the GP (warm-started from the previous fit), then
+//! proposes with the configured [`BatchStrategy`], treating the running trials given as pending.
+
+use crate::gp::{FitError, GaussianProcess, GpConfig, GpHyperparameters, GpSettings, GpSettingsError};
+use crate::proposal::{self, BatchContext, BatchStrategy, MaximizerSettings, ProposeError};
+use crate::space::SearchSpace;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Whether the objective is to be minimised or maximised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    /// Smaller is better (synthetic benchmarks, losses).
+    Minimize,
+    /// Larger is better (RL returns).
+    Maximize,
+}
+
+impl Direction {
+    /// The value in the minimisation convention.
+    pub fn to_internal(self, v: f64) -> f64 {
+        match self {
+            Direction::Minimize => v,
+            Direction::Maximize => -v,
+        }
+    }
+
+    /// Whether `a` is better than `b`.
+    pub fn better(self, a: f64, b: f64) -> bool {
+        self.to_internal(a) < self.to_internal(b)
+    }
+}
+
+/// How observed values are transformed before the GP (which then standardises them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputTransform {
+    /// None: the GP models the (standardised) values themselves, as in the paper.
+    Identity,
+    /// Gaussian copula: each value is replaced by `Φ⁻¹(rank / (n + 1))` (ties share their mean
+    /// rank). Heavy tails, such as a few deep basins in a flat landscape or a few diverged RL
+    /// runs, then no longer make the GP overconfident elsewhere (Salinas et al. 2020).
+    RankGauss,
+    /// Both: the first point of each batch comes from LogEI on the GP of the values (precise
+    /// convergence in the incumbent's basin), the other q − 1 from a more global LogEI (standard
+    /// deviation × `explore_sd_scale`) on the GP of their Gaussian-copula transform, which keeps
+    /// probing other basins. A single point (async asks) alternates between the two by the
+    /// parity of the number of observations.
+    Portfolio,
+}
+
+/// The transformed values (minimisation convention in, same order out).
+pub fn transform_outputs(values: &[f64], t: OutputTransform) -> Vec<f64> {
+    match t {
+        OutputTransform::Identity | OutputTransform::Portfolio => values.to_vec(),
+        OutputTransform::RankGauss => {
+            let n = values.len();
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+            let mut out = vec![0.0; n];
+            let mut i = 0;
+            while i < n {
+                let mut j = i;
+                while j + 1 < n && values[order[j + 1]] == values[order[i]] {
+                    j += 1;
+                }
+                // Ranks i+1 … j+1 share their mean.
+                let rank = (i + j) as f64 / 2.0 + 1.0;
+                let z = crate::acquisition::normal_quantile(rank / (n as f64 + 1.0));
+                for k in i..=j {
+                    out[order[k]] = z;
+                }
+                i = j + 1;
+            }
+            out
+        }
+    }
+}
+
+/// Optimiser settings as written in a study file (unchecked).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimizerSettings {
+    /// Batch strategy (default Kriging believer).
+    pub strategy: BatchStrategy,
+    /// Output transform before the GP (default `portfolio`).
+    pub output_transform: OutputTransform,
+    /// Standard-deviation factor of the exploring LogEI in the `portfolio` transform (default 2).
+    pub explore_sd_scale: f64,
+    /// GP fit settings.
+    pub gp: GpSettings,
+    /// Acquisition maximiser settings.
+    pub maximizer: MaximizerSettings,
+}
+
+impl Default for OptimizerSettings {
+    fn default() -> Self {
+        OptimizerSettings {
+            strategy: BatchStrategy::KrigingBeliever,
+            output_transform: OutputTransform::Portfolio,
+            explore_sd_scale: 2.0,
+            gp: GpSettings::default(),
+            maximizer: MaximizerSettings::default(),
+        }
+    }
+}
+
+/// Why optimiser settings were rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptimizerSettingsError {
+    /// The GP settings are invalid.
+    #[error("invalid gp settings")]
+    Gp(#[from] GpSettingsError),
+    /// A maximiser count is zero where it must not be.
+    #[error("maximizer.{which} must be at least 1")]
+    ZeroCount {
+        /// The field.
+        which: &'static str,
+    },
+    /// The separation is negative or not finite.
+    #[error("maximizer.min_separation must be finite and >= 0, got {value}")]
+    BadSeparation {
+        /// The value.
+        value: f64,
+    },
+    /// The exploration factor is below 1 or not finite.
+    #[error("explore_sd_scale must be finite and >= 1, got {value}")]
+    BadSdScale {
+        /// The value.
+        value: f64,
+    },
+    /// qEI with fewer than 16 samples.
+    #[error("strategy monte-carlo-qei needs at least 16 samples, got {samples}")]
+    TooFewSamples {
+        /// The value.
+        samples: usize,
+    },
+}
+
+/// Checked optimiser settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OptimizerConfig {
+    /// Batch strategy.
+    pub strategy: BatchStrategy,
+    /// Output transform.
+    pub output_transform: OutputTransform,
+    /// Standard-deviation factor of the exploring LogEI (portfolio only).
+    pub explore_sd_scale: f64,
+    /// GP fit settings.
+    pub gp: GpConfig,
+    /// Maximiser settings.
+    pub maximizer: MaximizerSettings,
+}
+
+impl OptimizerSettings {
+    /// Validates the settings.
+    pub fn check(self) -> Result<OptimizerConfig, OptimizerSettingsError> {
+        let gp = self.gp.check()?;
+        let m = self.maximizer;
+        if m.random_candidates == 0 {
+            return Err(OptimizerSettingsError::ZeroCount { which: "random_candidates" });
+        }
+        if m.refine_starts == 0 {
+            return Err(OptimizerSettingsError::ZeroCount { which: "refine_starts" });
+        }
+        if !(m.min_separation >= 0.0 && m.min_separation.is_finite()) {
+            return Err(OptimizerSettingsError::BadSeparation { value: m.min_separation });
+        }
+        if let BatchStrategy::MonteCarloQei { samples } = self.strategy
+            && samples < 16
+        {
+            return Err(OptimizerSettingsError::TooFewSamples { samples });
+        }
+        if !(self.explore_sd_scale >= 1.0 && self.explore_sd_scale.is_finite()) {
+            return Err(OptimizerSettingsError::BadSdScale { value: self.explore_sd_scale });
+        }
+        Ok(OptimizerConfig {
+            strategy: self.strategy,
+            output_transform: self.output_transform,
+            explore_sd_scale: self.explore_sd_scale,
+            gp,
+            maximizer: m,
+        })
+    }
+}
+
+/// Why `ask` failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AskError {
+    /// Fewer than two successful observations.
+    #[error("the GP needs at least 2 successful trials, have {have}")]
+    NotEnoughData {
+        /// Successful observations.
+        have: usize,
+    },
+    /// The GP could not be fitted.
+    #[error("fitting the GP on {points} points")]
+    Fit {
+        /// Points.
+        points: usize,
+        /// Cause.
+        source: FitError,
+    },
+    /// No point could be proposed.
+    #[error(transparent)]
+    Propose(#[from] ProposeError),
+}
+
+/// Why `tell` refused an observation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TellError {
+    /// The point's dimension differs from the space's.
+    #[error("point has dimension {got}, the space {expected}")]
+    Dimension {
+        /// Given.
+        got: usize,
+        /// Expected.
+        expected: usize,
+    },
+    /// A coordinate is outside `[0, 1]` or not finite.
+    #[error("point {point:?} is not in the unit cube")]
+    OutsideCube {
+        /// The point.
+        point: Vec<f64>,
+    },
+}
+
+/// A summary of the GP behind a proposal (stored with the study for the report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitSummary {
+    /// Successful observations the GP was fitted on.
+    pub points: usize,
+    /// Fitted hyperparameters.
+    pub hyperparameters: GpHyperparameters,
+    /// Process variance (internal output units).
+    pub process_variance: f64,
+    /// Concentrated NLML at the optimum.
+    pub nlml: f64,
+    /// Closed-form leave-one-out R² of the GP's targets (after the output transform).
+    pub loo_r2: f64,
+    /// Jitter added to the covariance.
+    pub jitter: f64,
+    /// Seconds spent fitting.
+    pub fit_seconds: f64,
+}
+
+/// The answer to `ask`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    /// Snapped unit-cube points, distinct from every observed, failed and pending point.
+    pub points: Vec<Vec<f64>>,
+    /// The GP they came from.
+    pub fit: FitSummary,
+    /// Seconds spent choosing the points after the fit.
+    pub propose_seconds: f64,
+}
+
+/// The ask/tell EGO engine.
+#[derive(Debug, Clone)]
+pub struct Optimizer {
+    space: SearchSpace,
+    config: OptimizerConfig,
+    direction: Direction,
+    points: Vec<Vec<f64>>,
+    values: Vec<f64>,
+    failed: Vec<Vec<f64>>,
+    last_hyper: Option<GpHyperparameters>,
+    last_hyper_rank: Option<GpHyperparameters>,
+}
+
+impl Optimizer {
+    /// A new engine with no observations.
+    pub fn new(space: SearchSpace, config: OptimizerConfig, direction: Direction) -> Self {
+        Optimizer {
+            space,
+            config,
+            direction,
+            points: Vec::new(),
+            values: Vec::new(),
+            failed: Vec::new(),
+            last_hyper: None,
+            last_hyper_rank: None,
+        }
+    }
+
+    /// The space.
+    pub fn space(&self) -> &SearchSpace {
+        &self.space
+    }
+
+    fn check_point(&self, unit: &[f64]) -> Result<(), TellError> {
+        if unit.len() != self.space.dim() {
+            return Err(TellError::Dimension { got: unit.len(), expected: self.space.dim() });
+        }
+        if unit.iter().any(|c| !(0.0..=1.0).contains(c)) {
+            return Err(TellError::OutsideCube { point: unit.to_vec() });
+        }
+        Ok(())
+    }
+
+    /// Records a result (in the study's direction). A non-finite value counts as a failure.
+    pub fn tell(&mut self, unit: Vec<f64>, value: f64) -> Result<(), TellError> {
+        self.check_point(&unit)?;
+        if value.is_finite() {
+            self.points.push(unit);
+            self.values.push(self.direction.to_internal(value));
+        } else {
+            self.failed.push(unit);
+        }
+        Ok(())
+    }
+
+    /// Records a failed trial: its point is never proposed again, but the GP does not see it.
+    pub fn tell_failed(&mut self, unit: Vec<f64>) -> Result<(), TellError> {
+        self.check_point(&unit)?;
+        self.failed.push(unit);
+        Ok(())
+    }
+
+    /// Successful observations so far.
+    pub fn observations(&self) -> usize {
+        self.values.len()
+    }
+
+    /// The best value so far, in the study's direction.
+    pub fn best(&self) -> Option<f64> {
+        let b = self.values.iter().copied().fold(f64::INFINITY, f64::min);
+        b.is_finite().then(|| self.direction.to_internal(b))
+    }
+
+    /// Fits the GP on the successful observations (after the configured output transform;
+    /// `portfolio` fits on the values themselves here).
+    pub fn fit(&mut self, seed: u64) -> Result<(GaussianProcess, FitSummary), AskError> {
+        self.fit_with(seed, self.config.output_transform)
+    }
+
+    fn fit_with(&mut self, seed: u64, transform: OutputTransform) -> Result<(GaussianProcess, FitSummary), AskError> {
+        if self.values.len() < 2 {
+            return Err(AskError::NotEnoughData { have: self.values.len() });
+        }
+        let start = Instant::now();
+        let cfg = self.config.gp.with_seed(seed);
+        let y = transform_outputs(&self.values, transform);
+        let warm = if transform == OutputTransform::RankGauss {
+            self.last_hyper_rank.as_ref()
+        } else {
+            self.last_hyper.as_ref()
+        };
+        let gp = GaussianProcess::fit(&self.points, &y, &cfg, warm)
+            .map_err(|source| AskError::Fit { points: self.values.len(), source })?;
+        if transform == OutputTransform::RankGauss {
+            self.last_hyper_rank = Some(gp.hyperparameters().clone());
+        } else {
+            self.last_hyper = Some(gp.hyperparameters().clone());
+        }
+        let summary = FitSummary {
+            points: gp.len(),
+            hyperparameters: gp.hyperparameters().clone(),
+            process_variance: gp.process_variance(),
+            nlml: gp.nlml(),
+            loo_r2: gp.loo_r2(),
+            jitter: gp.jitter(),
+            fit_seconds: start.elapsed().as_secs_f64(),
+        };
+        Ok((gp, summary))
+    }
+
+    /// Proposes `q` points, given the unit points of trials still running. `seed` makes the
+    /// proposal reproducible; a study derives it from its own seed and the trial number.
+    pub fn ask(&mut self, q: usize, pending: &[Vec<f64>], seed: u64) -> Result<Proposal, AskError> {
+        let transform = self.config.output_transform;
+        let (gp, mut fit) = self.fit(seed)?;
+        let observed: Vec<Vec<f64>> = self.points.iter().chain(&self.failed).cloned().collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
+        let (q_main, q_rank) = match transform {
+            OutputTransform::Portfolio if q == 1 => {
+                if self.values.len().is_multiple_of(2) {
+                    (1, 0)
+                } else {
+                    (0, 1)
+                }
+            }
+            OutputTransform::Portfolio => (1, q - 1),
+            _ => (q, 0),
+        };
+        let rank_gp = if q_rank > 0 {
+            let (g, f) = self.fit_with(seed.wrapping_add(1), OutputTransform::RankGauss)?;
+            fit.fit_seconds += f.fit_seconds;
+            Some(g)
+        } else {
+            None
+        };
+        let start = Instant::now();
+        let mut points = Vec::with_capacity(q);
+        let mut pending_all: Vec<Vec<f64>> = pending.to_vec();
+        let explore = self.config.explore_sd_scale;
+        for (g, n, sd_scale) in [(Some(&gp), q_main, 1.0), (rank_gp.as_ref(), q_rank, explore)] {
+            let Some(g) = g else { continue };
+            if n == 0 {
+                continue;
+            }
+            let y = g.targets();
+            let ctx = BatchContext {
+                gp: g,
+                space: &self.space,
+                observed: &observed,
+                values: &y,
+                value_points: &self.points,
+                pending: &pending_all,
+                sd_scale,
+            };
+            let chosen = proposal::propose_batch(&ctx, n, &self.config.strategy, &self.config.maximizer, &mut rng)?;
+            pending_all.extend(chosen.iter().cloned());
+            points.extend(chosen);
+        }
+        Ok(Proposal { points, fit, propose_seconds: start.elapsed().as_secs_f64() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::{MaximinLatinHypercube, SamplingMethod};
+    use crate::proposal::Lie;
+    use crate::space::{ParameterKind, ParameterSpec, Scale, SearchSpaceSpec};
+    use crate::synthetic::SyntheticFunction;
+
+    fn branin_engine(strategy: BatchStrategy) -> Optimizer {
+        let f = SyntheticFunction::Branin;
+        let space = f.space().check().expect("valid");
+        let cfg = OptimizerSettings { strategy, ..OptimizerSettings::default() }.check().expect("valid");
+        let mut opt = Optimizer::new(space.clone(), cfg, Direction::Minimize);
+        let design = MaximinLatinHypercube::default().sample(12, 2, &mut ChaCha8Rng::seed_from_u64(4));
+        for u in design {
+            let v = f.eval(&space.from_unit(&u)).expect("2-D");
+            opt.tell(u, v).expect("in the cube");
+        }
+        opt
+    }
+
+    #[test]
+    fn pending_points_change_the_next_proposal() {
+        for strategy in [
+            BatchStrategy::KrigingBeliever,
+            BatchStrategy::ConstantLiar { lie: Lie::Min },
+            BatchStrategy::MonteCarloQei { samples: 256 },
+        ] {
+            let mut opt = branin_engine(strategy);
+            let alone = opt.ask(1, &[], 1).expect("proposes").points;
+            let again = opt.ask(1, &[], 1).expect("proposes").points;
+            assert_eq!(alone, again, "{strategy:?}: same seed, same data, same proposal");
+            let with_pending = opt.ask(1, &alone, 1).expect("proposes").points;
+            let d: f64 = alone[0].iter().zip(&with_pending[0]).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            // Duplicate removal alone would move it by about min_separation (1e-3); the pending
+            // point's fantasy must push it well beyond that.
+            assert!(d > 0.01, "{strategy:?}: a pending point should push the proposal away, moved {d}");
+        }
+    }
+
+    #[test]
+    fn a_batch_has_distinct_points_away_from_the_data() {
+        let mut opt = branin_engine(BatchStrategy::KrigingBeliever);
+        let p = opt.ask(4, &[], 2).expect("proposes");
+        assert_eq!(p.points.len(), 4);
+        for (i, a) in p.points.iter().enumerate() {
+            for b in p.points[..i].iter().chain(&opt.points) {
+                let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+                assert!(d >= 1e-3, "duplicate proposal {a:?} vs {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_small_integer_space_is_proposed_without_repeats_until_it_is_used_up() {
+        let p = |name: &str| ParameterSpec {
+            name: name.into(),
+            kind: ParameterKind::Int,
+            low: 1.0,
+            high: 3.0,
+            scale: Scale::Linear,
+        };
+        let space = SearchSpaceSpec { parameters: vec![p("a"), p("b")] }.check().expect("valid");
+        let cfg = OptimizerSettings::default().check().expect("valid");
+        let mut opt = Optimizer::new(space.clone(), cfg, Direction::Maximize);
+        let f = |v: &[f64]| -(v[0] - 2.0).powi(2) - 0.5 * (v[1] - 3.0).powi(2);
+        let mut seen: Vec<Vec<f64>> = Vec::new();
+        for u in [[0.1, 0.1], [0.9, 0.5]] {
+            let u = space.snap(&u);
+            seen.push(space.from_unit(&u));
+            opt.tell(u.clone(), f(&space.from_unit(&u))).expect("in the cube");
+        }
+        for k in 0..7 {
+            let prop = opt.ask(1, &[], k).expect("a point is left");
+            let values = space.from_unit(&prop.points[0]);
+            assert!(values.iter().all(|v| v.fract() == 0.0));
+            assert!(!seen.contains(&values), "repeated {values:?}");
+            assert_eq!(space.snap(&prop.points[0]), prop.points[0], "proposal not snapped");
+            seen.push(values.clone());
+            opt.tell(prop.points[0].clone(), f(&values)).expect("in the cube");
+        }
+        assert!(matches!(opt.ask(1, &[], 99), Err(AskError::Propose(ProposeError::NoDistinctPoint { .. }))));
+    }
+
+    #[test]
+    fn rank_gauss_is_monotone_symmetric_and_shares_ties() {
+        let z = transform_outputs(&[5.0, -1.0, 3.0, 3.0, 100.0], OutputTransform::RankGauss);
+        assert!(z[1] < z[2] && z[2] < z[0] && z[0] < z[4]);
+        assert_eq!(z[2], z[3]);
+        assert!((z[1] + z[4]).abs() < 1e-9, "not symmetric: {z:?}");
+        let q = crate::acquisition::normal_quantile;
+        assert!((z[2] - q(2.5 / 6.0)).abs() < 1e-12 && (z[0] - q(4.0 / 6.0)).abs() < 1e-12, "{z:?}");
+    }
+
+    #[test]
+    fn maximised_objectives_are_negated_inside() {
+        let space = SearchSpaceSpec::unit_box(1).check().expect("valid");
+        let mut opt = Optimizer::new(space, OptimizerSettings::default().check().expect("valid"), Direction::Maximize);
+        opt.tell(vec![0.2], 1.0).expect("ok");
+        opt.tell(vec![0.8], 5.0).expect("ok");
+        opt.tell(vec![0.5], f64::NAN).expect("a NaN is a failure");
+        assert_eq!((opt.best(), opt.observations()), (Some(5.0), 2));
+        assert!(matches!(opt.tell(vec![1.5], 0.0), Err(TellError::OutsideCube { .. })));
+    }
+}

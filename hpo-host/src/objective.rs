@@ -1,0 +1,482 @@
+//! Objectives a study can optimise, and the protocol of the command objective.
+//!
+//! Every trial runs in a child process. The protocol, the same for every objective:
+//! - **input**: the trial as JSON on stdin, `{"trial": 7, "seed": 123, "params": {"lr": 3e-4, …}}`,
+//!   and in the environment: `EGODRIVE_TRIAL`, `EGODRIVE_SEED`, and `EGODRIVE_PARAM_<NAME>` for
+//!   each parameter (name upper-cased);
+//! - **output**: the last non-empty line of stdout is either a number (the objective value) or
+//!   a JSON object `{"value": 1.5, "curve": [0.1, 0.7, 1.5]}` whose optional `curve` is the
+//!   learning curve (one value per update) stored with the trial;
+//! - **failure**: a non-zero exit, a missing or non-finite value, or running past the timeout
+//!   (the child is then killed) marks the trial failed; the study goes on.
+//!
+//! Objectives:
+//! - [`ObjectiveSpec::Synthetic`]: Branin, Hartmann-6, optionally noisy, run as
+//!   `egodrive-hpo eval-synthetic` (the current executable) so it exercises the same path;
+//! - [`ObjectiveSpec::Command`]: any program, so users can tune any training script;
+//! - [`ObjectiveSpec::PpoTrainer`]: the PPO trainer, run as the child
+//!   `egodrive-hpo train --trial --preset NAME | --config FILE`, which applies the trial's
+//!   hyperparameters, trains, and prints its objective (best mean episode return) and
+//!   learning curve by this protocol.
+
+use crate::synthetic::{SyntheticFunction, SyntheticObjective};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// An objective as written in a study file (unchecked): `[objective] kind = "…"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ObjectiveSpec {
+    /// A synthetic function.
+    Synthetic {
+        /// Which function.
+        function: SyntheticFunction,
+        /// Additive Gaussian noise (0 = noiseless).
+        #[serde(default)]
+        noise_sd: f64,
+        /// Artificial delay per evaluation, in milliseconds (tests, demos; default 0).
+        #[serde(default)]
+        delay_ms: u64,
+    },
+    /// Any program speaking the protocol above.
+    Command {
+        /// Program to run (looked up in `PATH` if not a path).
+        program: PathBuf,
+        /// Arguments.
+        #[serde(default)]
+        args: Vec<String>,
+        /// Extra environment variables.
+        #[serde(default)]
+        env: BTreeMap<String, String>,
+        /// Kill and fail a trial after this many seconds (default: no limit).
+        #[serde(default)]
+        timeout_s: Option<f64>,
+    },
+    /// The PPO trainer on the built-in simulator: each trial is `egodrive-hpo train --trial`
+    /// on a training preset or config file, with the trial's hyperparameters applied.
+    PpoTrainer {
+        /// A training preset (`quick`, `paper`); used when `config` is absent.
+        #[serde(default)]
+        preset: Option<String>,
+        /// A training config file (TOML), relative to the working directory.
+        #[serde(default)]
+        config: Option<PathBuf>,
+        /// Kill and fail a trial after this many seconds (default: no limit).
+        #[serde(default)]
+        timeout_s: Option<f64>,
+    },
+}
+
+/// Why an objective spec was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ObjectiveError {
+    /// The PPO objective names neither a preset nor a config file, or both.
+    #[error("the ppo-trainer objective needs exactly one of `preset` and `config`")]
+    PpoTrainerSource,
+    /// The PPO objective names a preset that does not exist.
+    #[error("unknown training preset {name:?} (quick, paper)")]
+    UnknownTrainingPreset {
+        /// The name given.
+        name: String,
+    },
+    /// Noise must be finite and non-negative.
+    #[error("noise_sd must be finite and >= 0, got {value}")]
+    BadNoise {
+        /// The value.
+        value: f64,
+    },
+    /// The timeout must be positive and finite.
+    #[error("timeout_s must be > 0 and finite, got {value}")]
+    BadTimeout {
+        /// The value.
+        value: f64,
+    },
+    /// An empty program name.
+    #[error("command objective has an empty program")]
+    EmptyProgram,
+}
+
+/// A checked objective.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Objective {
+    /// A synthetic function.
+    Synthetic {
+        /// Function and noise.
+        objective: SyntheticObjective,
+        /// Artificial delay per evaluation.
+        delay: Duration,
+    },
+    /// A command.
+    Command(CommandObjective),
+    /// The PPO trainer, re-invoking this executable as `train --trial`.
+    Ppo {
+        /// `--preset NAME` or `--config FILE`.
+        source: Vec<String>,
+        /// Per-trial time limit.
+        timeout: Option<Duration>,
+    },
+}
+
+impl ObjectiveSpec {
+    /// Validates the spec.
+    pub fn check(&self) -> Result<Objective, ObjectiveError> {
+        match self {
+            ObjectiveSpec::Synthetic { function, noise_sd, delay_ms } => {
+                if !(noise_sd.is_finite() && *noise_sd >= 0.0) {
+                    return Err(ObjectiveError::BadNoise { value: *noise_sd });
+                }
+                Ok(Objective::Synthetic {
+                    objective: SyntheticObjective { function: *function, noise_sd: *noise_sd },
+                    delay: Duration::from_millis(*delay_ms),
+                })
+            }
+            ObjectiveSpec::Command { program, args, env, timeout_s } => {
+                if program.as_os_str().is_empty() {
+                    return Err(ObjectiveError::EmptyProgram);
+                }
+                let timeout = match timeout_s {
+                    Some(t) if !(t.is_finite() && *t > 0.0) => return Err(ObjectiveError::BadTimeout { value: *t }),
+                    Some(t) => Some(Duration::from_secs_f64(*t)),
+                    None => None,
+                };
+                Ok(Objective::Command(CommandObjective {
+                    program: program.clone(),
+                    args: args.clone(),
+                    env: env.clone(),
+                    timeout,
+                }))
+            }
+            ObjectiveSpec::PpoTrainer { preset, config, timeout_s } => {
+                let source = match (preset, config) {
+                    (Some(name), None) => {
+                        if !matches!(name.as_str(), "quick" | "paper") {
+                            return Err(ObjectiveError::UnknownTrainingPreset { name: name.clone() });
+                        }
+                        vec!["--preset".to_owned(), name.clone()]
+                    }
+                    (None, Some(path)) => vec!["--config".to_owned(), path.display().to_string()],
+                    _ => return Err(ObjectiveError::PpoTrainerSource),
+                };
+                let timeout = match timeout_s {
+                    Some(t) if !(t.is_finite() && *t > 0.0) => return Err(ObjectiveError::BadTimeout { value: *t }),
+                    Some(t) => Some(Duration::from_secs_f64(*t)),
+                    None => None,
+                };
+                Ok(Objective::Ppo { source, timeout })
+            }
+        }
+    }
+}
+
+impl Objective {
+    /// The child process that evaluates this objective; `exe` is the `egodrive-hpo` executable
+    /// (synthetic objectives re-invoke it as `eval-synthetic`).
+    pub fn child_command(&self, exe: &Path) -> CommandObjective {
+        match self {
+            Objective::Synthetic { objective, delay } => CommandObjective {
+                program: exe.to_path_buf(),
+                args: vec![
+                    "eval-synthetic".into(),
+                    "--function".into(),
+                    objective.function.name().into(),
+                    "--noise-sd".into(),
+                    objective.noise_sd.to_string(),
+                    "--delay-ms".into(),
+                    delay.as_millis().to_string(),
+                ],
+                env: BTreeMap::new(),
+                timeout: None,
+            },
+            Objective::Command(c) => c.clone(),
+            Objective::Ppo { source, timeout } => CommandObjective {
+                program: exe.to_path_buf(),
+                args: ["train".to_owned(), "--trial".to_owned(), "--quiet".to_owned()]
+                    .into_iter()
+                    .chain(source.iter().cloned())
+                    .collect(),
+                env: BTreeMap::new(),
+                timeout: *timeout,
+            },
+        }
+    }
+}
+
+/// What a trial child is given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialInput {
+    /// Trial number in the study.
+    pub trial: u64,
+    /// The trial's seed (for the trainer or the noise).
+    pub seed: u64,
+    /// Parameter values by name, in space order.
+    pub params: serde_json::Map<String, serde_json::Value>,
+}
+
+/// What a trial child reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialOutput {
+    /// The objective value.
+    pub value: f64,
+    /// The learning curve, if reported.
+    #[serde(default)]
+    pub curve: Vec<f64>,
+}
+
+/// Why a trial child did not produce a value.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The program could not be started.
+    #[error("could not start {program:?}: {source}")]
+    Spawn {
+        /// The program.
+        program: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Talking to the child failed.
+    #[error("i/o with the trial process failed: {source}")]
+    Io {
+        /// The OS error.
+        #[from]
+        source: std::io::Error,
+    },
+    /// It ran past its timeout and was killed.
+    #[error("killed after the timeout of {seconds} s")]
+    Timeout {
+        /// The limit.
+        seconds: f64,
+    },
+    /// It exited unsuccessfully.
+    #[error("exited with {status}; stderr ends: {stderr_tail}")]
+    Exit {
+        /// The exit status.
+        status: std::process::ExitStatus,
+        /// The end of its stderr.
+        stderr_tail: String,
+    },
+    /// Its last line is neither a number nor `{"value": …}`.
+    #[error("no objective value in the last line of stdout: {last_line:?}")]
+    NoValue {
+        /// The line.
+        last_line: String,
+    },
+    /// The value is NaN or infinite.
+    #[error("the objective value is not finite: {value}")]
+    NotFinite {
+        /// The value.
+        value: f64,
+    },
+}
+
+/// Parses the protocol's output: the last non-empty line of `stdout`.
+pub fn parse_output(stdout: &str) -> Result<TrialOutput, RunError> {
+    let last = stdout.lines().rev().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    let parsed = if let Ok(v) = last.parse::<f64>() {
+        Some(TrialOutput { value: v, curve: Vec::new() })
+    } else {
+        serde_json::from_str::<TrialOutput>(last).ok()
+    };
+    let out = parsed.ok_or_else(|| RunError::NoValue { last_line: last.chars().take(200).collect() })?;
+    if !out.value.is_finite() {
+        return Err(RunError::NotFinite { value: out.value });
+    }
+    Ok(out)
+}
+
+/// A program evaluated as a child process.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandObjective {
+    /// Program.
+    pub program: PathBuf,
+    /// Arguments.
+    pub args: Vec<String>,
+    /// Extra environment.
+    pub env: BTreeMap<String, String>,
+    /// Kill after this long.
+    pub timeout: Option<Duration>,
+}
+
+/// On Linux, makes the child receive SIGKILL when the study process dies (even by SIGKILL),
+/// so a killed study leaves no orphaned trainers behind; its trials are requeued on resume.
+#[cfg(target_os = "linux")]
+fn die_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the forked child before exec and only makes the prctl(2)
+    // system call, which is async-signal-safe; it touches no memory shared with the parent.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Elsewhere children outlive a killed study; their results are discarded on resume.
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_cmd: &mut Command) {}
+
+/// A started trial process.
+pub struct RunningTrial {
+    child: std::process::Child,
+    stdout: std::thread::JoinHandle<std::io::Result<String>>,
+    stderr: std::thread::JoinHandle<std::io::Result<String>>,
+    started: Instant,
+    timeout: Option<Duration>,
+}
+
+impl CommandObjective {
+    /// Starts the child with `input` on stdin and in the environment.
+    pub fn start(&self, input: &TrialInput) -> Result<RunningTrial, RunError> {
+        let mut cmd = Command::new(&self.program);
+        cmd.args(&self.args).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        cmd.env("EGODRIVE_TRIAL", input.trial.to_string()).env("EGODRIVE_SEED", input.seed.to_string());
+        for (k, v) in &input.params {
+            cmd.env(format!("EGODRIVE_PARAM_{}", k.to_ascii_uppercase()), v.to_string());
+        }
+        cmd.envs(&self.env);
+        die_with_parent(&mut cmd);
+        let mut child = cmd.spawn().map_err(|source| RunError::Spawn { program: self.program.clone(), source })?;
+        let json = serde_json::to_vec(input).map_err(|e| RunError::Io { source: e.into() })?;
+        if let Some(mut stdin) = child.stdin.take() {
+            // A child that exits without reading stdin closes the pipe: not an error by itself.
+            if let Err(e) = stdin.write_all(&json)
+                && e.kind() != std::io::ErrorKind::BrokenPipe
+            {
+                return Err(e.into());
+            }
+        }
+        let mut out =
+            child.stdout.take().ok_or_else(|| RunError::Io { source: std::io::ErrorKind::BrokenPipe.into() })?;
+        let mut err =
+            child.stderr.take().ok_or_else(|| RunError::Io { source: std::io::ErrorKind::BrokenPipe.into() })?;
+        let stdout = std::thread::spawn(move || {
+            let mut s = String::new();
+            out.read_to_string(&mut s).map(|_| s)
+        });
+        let stderr = std::thread::spawn(move || {
+            let mut s = String::new();
+            err.read_to_string(&mut s).map(|_| s)
+        });
+        Ok(RunningTrial { child, stdout, stderr, started: Instant::now(), timeout: self.timeout })
+    }
+
+    /// Runs one trial to completion (blocking).
+    pub fn run(&self, input: &TrialInput) -> Result<TrialOutput, RunError> {
+        let mut t = self.start(input)?;
+        loop {
+            if let Some(r) = t.poll() {
+                return r;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+impl RunningTrial {
+    /// The child's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Seconds since it started.
+    pub fn elapsed(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// `None` while running; the result once it has exited (or has been killed on timeout).
+    pub fn poll(&mut self) -> Option<Result<TrialOutput, RunError>> {
+        let status = match self.child.try_wait() {
+            Ok(Some(s)) => s,
+            Ok(None) => {
+                if let Some(limit) = self.timeout
+                    && self.started.elapsed() > limit
+                {
+                    // Kill failures mean it already exited; the wait below reaps it either way.
+                    let _ = self.child.kill();
+                    let _ = self.child.wait();
+                    return Some(Err(RunError::Timeout { seconds: limit.as_secs_f64() }));
+                }
+                return None;
+            }
+            Err(e) => return Some(Err(e.into())),
+        };
+        Some(self.finish(status))
+    }
+
+    fn finish(&mut self, status: std::process::ExitStatus) -> Result<TrialOutput, RunError> {
+        let take = |h: &mut std::thread::JoinHandle<std::io::Result<String>>| {
+            let h = std::mem::replace(h, std::thread::spawn(|| Ok(String::new())));
+            h.join().unwrap_or_else(|_| Ok(String::new()))
+        };
+        let stdout = take(&mut self.stdout)?;
+        let stderr = take(&mut self.stderr)?;
+        if !status.success() {
+            let tail: String = stderr.chars().rev().take(400).collect::<Vec<_>>().into_iter().rev().collect();
+            return Err(RunError::Exit { status, stderr_tail: tail });
+        }
+        parse_output(&stdout)
+    }
+
+    /// Kills the child (used when a study stops early).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input() -> TrialInput {
+        let mut params = serde_json::Map::new();
+        params.insert("lr".into(), serde_json::json!(0.001));
+        TrialInput { trial: 3, seed: 9, params }
+    }
+
+    fn sh(script: &str) -> CommandObjective {
+        CommandObjective {
+            program: "sh".into(),
+            args: vec!["-c".into(), script.into()],
+            env: BTreeMap::new(),
+            timeout: Some(Duration::from_secs(20)),
+        }
+    }
+
+    #[test]
+    fn parses_a_number_or_a_json_object_on_the_last_line() {
+        assert_eq!(parse_output("log\n1.5\n\n").expect("number").value, 1.5);
+        let o = parse_output("{\"value\": 2.0, \"curve\": [1, 2]}").expect("json");
+        assert_eq!((o.value, o.curve), (2.0, vec![1.0, 2.0]));
+        assert!(matches!(parse_output("hello"), Err(RunError::NoValue { .. })));
+        assert!(matches!(parse_output("NaN"), Err(RunError::NotFinite { .. })));
+    }
+
+    #[test]
+    fn the_child_gets_the_trial_on_stdin_and_in_its_environment() {
+        let c = sh(
+            "read line; case \"$line\" in *'\"lr\":0.001'*) ;; *) exit 3;; esac; echo $EGODRIVE_PARAM_LR $EGODRIVE_TRIAL >&2; echo $EGODRIVE_SEED",
+        );
+        assert_eq!(c.run(&input()).expect("runs").value, 9.0);
+    }
+
+    #[test]
+    fn failures_are_errors_not_values() {
+        assert!(matches!(sh("exit 2").run(&input()), Err(RunError::Exit { .. })));
+        let mut slow = sh("sleep 5; echo 1");
+        slow.timeout = Some(Duration::from_millis(200));
+        assert!(matches!(slow.run(&input()), Err(RunError::Timeout { .. })));
+        let missing = CommandObjective { program: "/nonexistent/prog".into(), ..sh("") };
+        assert!(matches!(missing.run(&input()), Err(RunError::Spawn { .. })));
+        assert_eq!(
+            ObjectiveSpec::PpoTrainer { preset: None, config: None, timeout_s: None }.check(),
+            Err(ObjectiveError::PpoTrainerSource)
+        );
+    }
+}

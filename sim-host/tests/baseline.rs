@@ -1,0 +1,43 @@
+//! The scripted baseline proves the world drivable; uniform random actions do not drive.
+//! Full-episode figures over more seeds: `egodrive-sim eval --seeds 20 [--driver random]`.
+
+use egodrive_sim::eval::{EvalSummary, Horizon, evaluate_to};
+use egodrive_sim::{BaselineDriver, RandomDriver, SimConfig, VecEnv};
+
+/// 4 seeds × 5 agents: the first episode of every agent, 20 episodes with obstacles.
+const SEEDS: [u64; 4] = [0, 1, 2, 3];
+
+fn report(name: &str, s: &EvalSummary) {
+    println!(
+        "{name}: {} episodes, lap without collision {:.0}%, collisions {:.0}%, off road {:.0}%, mean return {:.1}",
+        s.episodes.len(),
+        100.0 * s.lap_completion_rate(),
+        100.0 * s.collision_rate(),
+        100.0 * s.off_road_rate(),
+        s.mean_return()
+    );
+}
+
+#[test]
+fn the_baseline_completes_a_lap_without_collision_in_95_percent_of_20_seeded_episodes() {
+    let config = SimConfig::default();
+    assert!(config.obstacles.per_agent() >= 4, "episodes must have obstacles");
+    let mut env = VecEnv::new(config).unwrap();
+    // Each episode is followed to its first lap (or its end): what the claim is about.
+    let summary = evaluate_to(&mut env, &mut BaselineDriver::default(), &SEEDS, Horizon::FirstLap).unwrap();
+    report("baseline (returns up to the first lap)", &summary);
+    assert_eq!(summary.episodes.len(), 20);
+    assert!(summary.lap_completion_rate() >= 0.95, "{:#?}", summary.episodes);
+    assert!(summary.mean_return() > 50.0);
+}
+
+#[test]
+fn uniform_random_actions_almost_never_complete_a_lap() {
+    let mut env = VecEnv::new(SimConfig::default()).unwrap();
+    // Five full episodes (`egodrive-sim eval --driver random --seeds 20` runs 100).
+    let summary = evaluate_to(&mut env, &mut RandomDriver::new(7), &SEEDS[..1], Horizon::FullEpisode).unwrap();
+    report("random", &summary);
+    assert_eq!(summary.episodes.len(), 5);
+    assert_eq!(summary.lap_completion_rate(), 0.0);
+    assert!(summary.mean_return() < 0.0);
+}
