@@ -6,11 +6,33 @@ set -euo pipefail
 need_apt=()
 command -v qemu-aarch64 >/dev/null || need_apt+=(qemu-user)
 command -v aarch64-linux-gnu-gcc >/dev/null || need_apt+=(gcc-aarch64-linux-gnu libc6-dev-arm64-cross)
+# PostgreSQL server binaries (initdb, pg_ctl): the multi-machine worker tests start a throwaway
+# server on loopback (hpo-host/tests/support/pg_server.rs); as root they run it as `postgres`.
+compgen -G '/usr/lib/postgresql/*/bin/initdb' >/dev/null || need_apt+=(postgresql)
+# The study report's tests: headless Chromium screenshots the HTML report, and a Python venv
+# gets statsmodels from PyPI for the ANOVA cross-check (Debian's python3 needs python3-venv).
+command -v chromium >/dev/null || need_apt+=(chromium)
+python3 -c 'import venv, ensurepip' 2>/dev/null || need_apt+=(python3 python3-venv)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: apt-get install ${need_apt[*]}"
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
   apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+# statsmodels + pandas for hpo-host/tests/report_statsmodels.rs (found there via target/pyenv).
+pyenv="$(cd "$(dirname "$0")/.." && pwd)/target/pyenv"
+if ! "$pyenv/bin/python" -c 'import statsmodels, pandas' 2>/dev/null; then
+  echo "setup: pip install statsmodels pandas into $pyenv"
+  python3 -m venv "$pyenv"
+  "$pyenv/bin/pip" install -q statsmodels pandas
+fi
+
+# The iceoryx2 Python bindings for tests/tests/hil.rs's Python HIL client (issue #7).
+if ! "$pyenv/bin/python" -c 'import iceoryx2' 2>/dev/null; then
+  echo "setup: pip install iceoryx2 into $pyenv"
+  [ -x "$pyenv/bin/pip" ] || python3 -m venv "$pyenv"
+  "$pyenv/bin/pip" install -q 'iceoryx2==0.10.*'
 fi
 
 installed=$(rustup target list --installed)

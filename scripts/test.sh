@@ -5,6 +5,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+# setup.sh installed PostgreSQL: the worker tests must run, not skip (hpo-host/tests/postgres_workers.rs).
+export EGODRIVE_REQUIRE_POSTGRES=1
+# The report's ANOVA cross-check runs statsmodels from the venv setup.sh made.
+export EGODRIVE_PYTHON="$PWD/target/pyenv/bin/python"
 
 step() { printf '\n==> %s\n' "$*"; }
 
@@ -13,6 +17,9 @@ cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
 
 step "tests (debug: the workspace at opt-level 0)"
+# The HIL tests (issue #7) spawn these binaries: build them first (a nested cargo inside a
+# test would wait for the build lock).
+cargo build -p egodrive-sim -p egodrive-node --bins
 cargo test --workspace
 
 step "golden outputs at opt-level 3"

@@ -35,8 +35,12 @@
 //! - [`engine`] — the ask/tell [`Optimizer`](engine::Optimizer).
 //! - [`objective`] — objectives and the child-process protocol.
 //! - [`synthetic`] — Branin, Hartmann-6, noisy variants.
-//! - [`storage`] — [`StudyStore`](storage::StudyStore), [`SqliteStore`](storage::SqliteStore), CSV export.
+//! - [`storage`] — [`StudyStore`](storage::StudyStore), [`SqliteStore`](storage::SqliteStore),
+//!   [`PostgresStore`](storage::postgres::PostgresStore), migrations, CSV export.
 //! - [`study`] — study files, presets and the runner.
+//! - [`worker`] — workers sharing a store across machines: claims, leases, the coordinator.
+//! - [`report`] — [`Report`](report::Report): the Results section for any study (ANOVA,
+//!   ablation, GP LOO R², history, convergence, timing) as HTML, Markdown and CSV.
 //! - [`bench`] — the optimiser benchmark and timing probes.
 #![warn(missing_docs)]
 // Index loops over matrix rows and columns read as the formulas they implement.
@@ -51,9 +55,11 @@ pub mod linalg;
 pub mod objective;
 pub mod optim;
 pub mod proposal;
+pub mod report;
 pub mod space;
 pub mod storage;
 pub mod study;
 pub mod synthetic;
+pub mod worker;
 
 pub use egodrive_runtime as runtime;

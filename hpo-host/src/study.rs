@@ -107,8 +107,13 @@ impl Preset {
                 initial_workers: Some(2),
                 q: Some(2),
                 schedule: Schedule::Batch,
-                budget: BudgetSpec { total: 24, initial: Some(12), initial_fraction: None },
-                objective: ObjectiveSpec::PpoTrainer { preset: Some("quick".into()), config: None, timeout_s: None },
+                // 6 LHS + 4 EGO trials of 15 PPO updates each, two at a time: ≈ 25 min on 2 cores.
+                budget: BudgetSpec { total: 10, initial: Some(6), initial_fraction: None },
+                objective: ObjectiveSpec::PpoTrainer {
+                    preset: Some("quick-trial".into()),
+                    config: None,
+                    timeout_s: Some(1200.0),
+                },
                 optimizer: OptimizerSettings::default(),
                 space: Some(SearchSpaceSpec::paper()),
             },
@@ -319,8 +324,10 @@ pub fn derive_seed(seed: u64, stream: u64, index: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-const STREAM_TRIAL: u64 = 1;
-const STREAM_ASK: u64 = 2;
+/// The [`derive_seed`] stream of trial seeds (index: the trial number).
+pub const STREAM_TRIAL: u64 = 1;
+/// The [`derive_seed`] stream of ask seeds (index: the ask batch).
+pub const STREAM_ASK: u64 = 2;
 
 /// The trial's input for its child: parameter values by name (integers as JSON integers).
 pub fn trial_input(space: &SearchSpace, t: &TrialRecord) -> TrialInput {
@@ -342,6 +349,23 @@ pub fn trial_input(space: &SearchSpace, t: &TrialRecord) -> TrialInput {
 /// Opens or creates the study in `store`. A new study gets its initial design; an existing one
 /// must hold the same space, seed and direction, and its running trials are requeued.
 pub fn prepare<S: StudyStore>(store: &mut S, plan: &StudyPlan, path: &Path) -> Result<(), StudyError> {
+    if create_or_check(store, plan, path)? {
+        let n = store.requeue_running()?;
+        if n > 0 {
+            log::info!("resuming {}: {n} interrupted trial(s) requeued", plan.name);
+        }
+    }
+    Ok(())
+}
+
+/// Creates the study with its initial design, or checks that the stored one has the same space,
+/// seed and direction; `true` when it existed. Unlike [`prepare`] it leaves running trials
+/// alone (other workers may hold them). `path` names the store in errors.
+pub fn create_or_check<S: StudyStore + ?Sized>(
+    store: &mut S,
+    plan: &StudyPlan,
+    path: &Path,
+) -> Result<bool, StudyError> {
     match store.header()? {
         Some(h) => {
             let what = if h.space != plan.space {
@@ -356,31 +380,11 @@ pub fn prepare<S: StudyStore>(store: &mut S, plan: &StudyPlan, path: &Path) -> R
             if let Some(what) = what {
                 return Err(StudyError::Mismatch { path: path.to_path_buf(), found: h.name, what });
             }
-            let n = store.requeue_running()?;
-            if n > 0 {
-                log::info!("resuming {}: {n} interrupted trial(s) requeued", plan.name);
-            }
+            Ok(true)
         }
         None => {
-            let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(plan.seed, 0, 0));
-            let design = MaximinLatinHypercube::default().sample(plan.initial, plan.space.dim(), &mut rng);
             let created_at = now();
-            let trials: Vec<NewTrial> = design
-                .iter()
-                .enumerate()
-                .map(|(i, u)| {
-                    let unit = plan.space.snap(u);
-                    NewTrial {
-                        phase: Phase::Initial,
-                        params: plan.space.from_unit(&unit),
-                        unit,
-                        seed: derive_seed(plan.seed, STREAM_TRIAL, i as u64 + 1),
-                        ask_batch: None,
-                        propose_seconds: None,
-                        created_at,
-                    }
-                })
-                .collect();
+            let trials = initial_design(plan, created_at);
             let header = StudyHeader {
                 name: plan.name.clone(),
                 config_toml: plan.source.clone(),
@@ -390,9 +394,32 @@ pub fn prepare<S: StudyStore>(store: &mut S, plan: &StudyPlan, path: &Path) -> R
                 created_at,
             };
             store.create(&header, &trials)?;
+            Ok(false)
         }
     }
-    Ok(())
+}
+
+/// The study's initial design: the maximin Latin hypercube of its seed, snapped, with each
+/// trial's seed. The same on every backend and machine.
+pub fn initial_design(plan: &StudyPlan, created_at: f64) -> Vec<NewTrial> {
+    let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(plan.seed, 0, 0));
+    let design = MaximinLatinHypercube::default().sample(plan.initial, plan.space.dim(), &mut rng);
+    design
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let unit = plan.space.snap(u);
+            NewTrial {
+                phase: Phase::Initial,
+                params: plan.space.from_unit(&unit),
+                unit,
+                seed: derive_seed(plan.seed, STREAM_TRIAL, i as u64 + 1),
+                ask_batch: None,
+                propose_seconds: None,
+                created_at,
+            }
+        })
+        .collect()
 }
 
 /// Runs the study to the end of its budget. `exe` is the `egodrive-hpo` executable (synthetic
@@ -523,6 +550,7 @@ pub fn run<S: StudyStore>(
                             finished_at: None,
                             ask_batch: t.ask_batch,
                             propose_seconds: t.propose_seconds,
+                            worker: None,
                         },
                     );
                 }

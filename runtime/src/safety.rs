@@ -3,7 +3,8 @@
 //! 1. input validity — version, dimensions, finite and plausible ego state, age;
 //! 2. action — finite, clamped into [−1, 1];
 //! 3. trajectory limits — speed, acceleration, jerk, curvature, lateral acceleration v²κ,
-//!    heading change; a violating plan is blended toward straight-ahead-at-current-speed
+//!    heading change; a violating plan is blended toward its smooth core, a constant-
+//!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
 //! 4. corridor — the path must stay on drivable pixels within stopping distance;
 //! 5. obstacles — obstacle pixels across the front bumper along the path, within stopping
@@ -110,7 +111,7 @@ impl SafetyCage {
                 flags.insert(SafetyRule::JerkLimit);
             }
             let k = libm::fabsf(p.curvature);
-            if k > l.max_curvature + SLACK {
+            if k > l.max_curvature + SLACK || libm::fabsf(p.dkappa_ds) > l.max_curvature_rate + SLACK {
                 flags.insert(SafetyRule::CurvatureLimit);
             }
             if p.speed * p.speed * k > l.max_lateral_accel + SLACK {
@@ -167,7 +168,7 @@ impl SafetyCage {
         let violated = self.limit_violations(&traj, v0);
         if !violated.is_empty() {
             report.flags.0 |= violated.0;
-            let reference = Knots::straight(v0.min(self.limits.max_speed));
+            let reference = knots.smoothed(v0, &self.limits, cfg);
             let candidate = |lambda: f32| {
                 let p = Plan::from_knots(&knots.blend(&reference, lambda), v0, cfg);
                 let t = p.sample();
@@ -189,7 +190,7 @@ impl SafetyCage {
                 }
             }
         }
-        if let Some((distance, rule)) = self.stop_point(&traj, &obs.image, v0) {
+        if let Some((distance, rule)) = self.stop_point(&traj, &obs.image, v0, obs.ego.accel) {
             report.flags.insert(rule);
             let l = &self.limits;
             let jerk = l.brake_jerk.min(l.max_jerk);
@@ -219,11 +220,14 @@ impl SafetyCage {
 
     /// Rules 4 and 5: the nearest stop the image demands along `traj`, as the distance to
     /// stop within and the rule that demands it.
-    fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32) -> Option<(f32, SafetyRule)> {
+    fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32, a0: f32) -> Option<(f32, SafetyRule)> {
         let l = &self.limits;
-        // Distance the car needs to stop comfortably, and the distance it covers within the
-        // TTC threshold; an obstacle or the road's edge nearer than either makes the cage act.
-        let reach = v0 * v0 / (2.0 * l.comfort_decel);
+        // Distance the car needs to stop comfortably — with the braking ramp the jerk limit
+        // imposes, which at a low jerk limit is most of it — and the distance it covers within
+        // the TTC threshold; an obstacle or the road's edge nearer than either makes the cage act.
+        let jerk = l.brake_jerk.min(l.max_jerk);
+        let ramped = BrakingProfile::new(v0, a0, l.comfort_decel.min(l.max_decel), jerk).stopping_distance();
+        let reach = (v0 * v0 / (2.0 * l.comfort_decel)).max(ramped);
         let ttc_reach = v0 * l.min_ttc;
         let mut best: Option<(f32, SafetyRule)> = None;
         for p in traj.points.iter() {

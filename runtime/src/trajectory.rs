@@ -8,7 +8,7 @@
 //! each at the arc length the speed curve has covered by then.
 
 use egodrive_shared::dims::{ACTION_DIM, KNOTS, TRAJECTORY_POINTS};
-use egodrive_shared::{Trajectory, TrajectoryConfig, TrajectoryPoint};
+use egodrive_shared::{SafetyLimits, Trajectory, TrajectoryConfig, TrajectoryPoint};
 
 use crate::speed::{MonotoneSpeed, SPEED_KNOTS, SpeedProfile};
 use crate::spline::{Path, SplinePath};
@@ -46,9 +46,88 @@ impl Knots {
         out
     }
 
-    /// Straight ahead at constant `speed`: the cage's repair reference.
-    pub fn straight(speed: f32) -> Knots {
-        Knots { lateral: [0.0; KNOTS], speed: [speed; KNOTS] }
+    /// The knots' smooth core, the cage's repair reference: the speeds' least-squares
+    /// constant-acceleration ramp from `v0` and the lateral offsets' least-squares
+    /// constant-curvature arc through the ego pose, each kept a margin inside `limits`.
+    ///
+    /// Why not straight ahead: on a bend, "straight at the current speed" drives off the
+    /// road, and it throws away what the policy meant. Independent noise on six knots
+    /// makes a wiggly spline that no jerk or v²κ limit accepts; its smooth core keeps the
+    /// intended acceleration and curvature, so a noisy (exploring) or slightly wrong plan
+    /// is repaired into the drivable plan nearest to it instead of into a straight line.
+    pub fn smoothed(&self, v0: f32, limits: &SafetyLimits, config: &TrajectoryConfig) -> Knots {
+        let knot_dt = config.knot_dt;
+        // The margin keeps the repaired plan off the limits it is checked against.
+        const MARGIN: f32 = 0.9;
+        let v0 = v0.max(0.0);
+        let horizon = KNOTS as f32 * knot_dt;
+        let times: [f32; KNOTS] = core::array::from_fn(|k| (k + 1) as f32 * knot_dt);
+        let (mut tv, mut tt) = (0.0f32, 0.0f32);
+        for (t, v) in times.iter().zip(&self.speed) {
+            tv += t * (v - v0);
+            tt += t * t;
+        }
+        let top = limits.max_speed.max(v0);
+        // The ramp neither leaves [0, top] within the horizon nor exceeds the accel limits,
+        // so the speed curve has no kink (a kink is a jerk spike).
+        let accel = if tt > 0.0 { tv / tt } else { 0.0 };
+        let accel = accel
+            .min(MARGIN * limits.max_accel)
+            .max(-MARGIN * limits.max_decel)
+            .min((top - v0) / horizon)
+            .max(-v0 / horizon);
+        let speed = times.map(|t| v0 + accel * t);
+        let along = times.map(|t| v0 * t + 0.5 * accel * t * t);
+        // y = c·x² has curvature 2c at the ego; fit c to the lateral offsets.
+        let (mut xy, mut xx) = (0.0f32, 0.0f32);
+        for (x, y) in along.iter().zip(&self.lateral) {
+            let x2 = x * x;
+            xy += x2 * y;
+            xx += x2 * x2;
+        }
+        let c = if xx > 1e-6 { xy / xx } else { 0.0 };
+        let v_peak = v0.max(v0 + accel * horizon);
+        let reach = along.last().copied().unwrap_or(0.0).max(1e-3);
+        let k_max = MARGIN
+            * limits
+                .max_curvature
+                .min(limits.max_lateral_accel / (v_peak * v_peak).max(1e-6))
+                .min(libm::sinf(limits.max_heading_change.min(1.5)) / reach);
+        let c = c.max(-0.5 * k_max).min(0.5 * k_max);
+        // Knots on the circle of curvature 2c through the ego pose (a parabola's curvature
+        // drifts along it, and the controller limits dκ/ds).
+        let kappa = 2.0 * c;
+        let lateral = along.map(|x| {
+            let kx = kappa * x;
+            if libm::fabsf(kx) < 1e-4 {
+                0.5 * kappa * x * x
+            } else {
+                (1.0 - libm::sqrtf((1.0 - kx * kx).max(0.0))) / kappa
+            }
+        });
+        let mut out = Knots { lateral, speed };
+        // The spline's clamped start bends harder than the circle it passes through: measure
+        // the plan and shrink the bend (curvature, its rate and v²κ all scale with it).
+        for _ in 0..5 {
+            let traj = Plan::from_knots(&out, v0, config).sample();
+            let mut worst = 0.0f32;
+            for p in &traj.points {
+                let k = libm::fabsf(p.curvature);
+                worst = worst
+                    .max(k / limits.max_curvature)
+                    .max(p.speed * p.speed * k / limits.max_lateral_accel)
+                    .max(libm::fabsf(p.dkappa_ds) / limits.max_curvature_rate);
+            }
+            if !(worst > MARGIN) {
+                break;
+            }
+            // Not every measure scales exactly with the bend: shrink by at least a fifth.
+            let shrink = (MARGIN / worst).min(0.8);
+            for l in out.lateral.iter_mut() {
+                *l *= shrink;
+            }
+        }
+        out
     }
 }
 

@@ -49,6 +49,8 @@ pub struct SafetyLimits {
     pub max_jerk: f32,
     /// Largest |curvature|, 1/m. Default 0.25.
     pub max_curvature: f32,
+    /// Largest |dκ/ds|, 1/m². Default 0.03.
+    pub max_curvature_rate: f32,
     /// Largest lateral acceleration v²|κ|, m/s². Default 5.0.
     pub max_lateral_accel: f32,
     /// Largest heading change over the horizon, rad. Default 1.2.
@@ -78,6 +80,7 @@ impl Default for SafetyLimits {
             max_decel: 6.0,
             max_jerk: 12.0,
             max_curvature: 0.25,
+            max_curvature_rate: 0.03,
             max_lateral_accel: 5.0,
             max_heading_change: 1.2,
             mrm_decel: 3.0,
@@ -101,6 +104,7 @@ impl SafetyLimits {
             self.max_decel,
             self.max_jerk,
             self.max_curvature,
+            self.max_curvature_rate,
             self.max_lateral_accel,
             self.max_heading_change,
             self.mrm_decel,

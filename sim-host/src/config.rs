@@ -12,7 +12,7 @@
 //! assert_eq!(config.decision_dt(), 0.1);
 //! ```
 
-use egodrive_shared::{CameraModel, TrajectoryConfig};
+use egodrive_shared::{CameraModel, SafetyLimits, TrajectoryConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, Rule};
@@ -265,6 +265,28 @@ impl Default for ControllerLimits {
             max_start_offset: 0.5,
             max_start_heading: 0.2,
             max_start_speed_error: 1.0,
+        }
+    }
+}
+
+impl ControllerLimits {
+    /// Safety limits a margin inside these ranges: what a deployment's cage uses when it
+    /// feeds this controller, so that every plan the cage lets through or repairs is one the
+    /// controller accepts (the cage has no start-pose rules: it plans from the ego pose).
+    /// Everything the controller does not constrain is taken from `base`.
+    pub fn safety_limits_within(&self, base: SafetyLimits) -> SafetyLimits {
+        const MARGIN: f32 = 0.9;
+        SafetyLimits {
+            max_speed: base.max_speed.min(MARGIN * self.max_speed),
+            max_accel: base.max_accel.min(MARGIN * self.max_accel),
+            max_decel: base.max_decel.min(MARGIN * -self.min_accel),
+            max_jerk: base.max_jerk.min(MARGIN * self.max_jerk),
+            max_curvature: base.max_curvature.min(MARGIN * self.max_curvature),
+            max_curvature_rate: base.max_curvature_rate.min(MARGIN * self.max_dkappa_ds),
+            max_lateral_accel: base.max_lateral_accel.min(MARGIN * self.max_lateral_accel),
+            brake_jerk: base.brake_jerk.min(MARGIN * self.max_jerk),
+            mrm_decel: base.mrm_decel.min(MARGIN * -self.min_accel),
+            ..base
         }
     }
 }

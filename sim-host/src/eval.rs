@@ -24,6 +24,10 @@ pub struct EpisodeRecord {
     pub off_road: bool,
     /// Trajectories the controller rejected.
     pub rejections: u32,
+    /// Full laps completed in the episode.
+    pub laps: u32,
+    /// Mean disturbance rating D ∈ [0, 10] of the episode's decisions (comfort; 0 is best).
+    pub mean_disturbance: f32,
 }
 
 /// Episodes of a driver and their summary.
@@ -103,6 +107,7 @@ pub fn evaluate_to(
         env.reset(seed);
         let mut done = vec![false; n];
         let mut lap_step: Vec<Option<u32>> = vec![None; n];
+        let mut disturbance = vec![0.0f64; n];
         while done.iter().any(|d| !d) {
             let commands = driver.commands(env);
             let steps = env.step(&commands)?;
@@ -110,6 +115,7 @@ pub fn evaluate_to(
                 if done[i] {
                     continue;
                 }
+                disturbance[i] += step.disturbance as f64;
                 let clean = !step.collided && !step.off_road;
                 if lap_step[i].is_none() && step.laps_completed >= 1 && clean {
                     lap_step[i] = Some(step.episode_steps);
@@ -126,6 +132,8 @@ pub fn evaluate_to(
                         collided: step.collided,
                         off_road: step.off_road,
                         rejections: step.episode_rejections,
+                        laps: step.laps_completed,
+                        mean_disturbance: (disturbance[i] / step.episode_steps.max(1) as f64) as f32,
                     });
                 }
             }

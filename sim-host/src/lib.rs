@@ -21,6 +21,7 @@
 //! - [`drivers`]: the scripted [`BaselineDriver`] (privileged ground truth), a uniform random
 //!   driver and a policy-file driver, all emitting [`Command`](egodrive_shared::Command)s;
 //! - [`eval`]: episode statistics for drivers;
+//! - [`serve`]: the world behind iceoryx2 (`egodrive-sim serve`, hardware-in-the-loop);
 //! - [`viewer`] and [`export`]: top-down drawing beside the camera image, PNG and GIF files.
 //!
 //! ```
@@ -49,6 +50,7 @@ pub mod noise;
 pub mod obstacle;
 pub mod reward;
 pub mod rng;
+pub mod serve;
 pub mod spawn;
 pub mod track;
 pub mod vehicle;

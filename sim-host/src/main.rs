@@ -75,6 +75,24 @@ enum Command {
         #[arg(long, value_enum, default_value_t = DriverKind::Baseline)]
         driver: DriverKind,
     },
+    /// Serve the world over iceoryx2 to `egodrive-node` and a trainer (hardware-in-the-loop).
+    Serve {
+        /// iceoryx2 domain: only processes of the same domain see each other.
+        #[arg(long, default_value = "default")]
+        domain: String,
+        /// Lock-step (wait for each step's commands) or real time (configured decision rate).
+        #[arg(long, value_enum, default_value_t = PaceArg::LockStep)]
+        pace: PaceArg,
+        /// Blocking (events) or busy-poll waiting.
+        #[arg(long, value_enum, default_value_t = WaitArg::Blocking)]
+        wait: WaitArg,
+        /// First reset seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Stop after this many decisions.
+        #[arg(long)]
+        max_steps: Option<u64>,
+    },
     /// Lap completion, collisions and mean return of a driver over seeded episodes.
     Eval {
         /// Seeds 0..N (each gives one episode per agent).
@@ -237,10 +255,56 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench { agents, steps, seed, driver } => bench(config, agents, steps, seed, driver),
         Command::Eval { seeds, driver } => eval(config, seeds, driver),
+        Command::Serve { domain, pace, wait, seed, max_steps } => serve(config, domain, pace, wait, seed, max_steps),
     }
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PaceArg {
+    /// Wait for step k's commands before stepping.
+    LockStep,
+    /// Step at the configured decision rate; late agents are marked missed.
+    RealTime,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum WaitArg {
+    /// Sleep on iceoryx2 events.
+    Blocking,
+    /// Spin on the subscribers.
+    BusyPoll,
+}
+
+fn serve(
+    config: SimConfig,
+    domain: String,
+    pace: PaceArg,
+    wait: WaitArg,
+    seed: u64,
+    max_steps: Option<u64>,
+) -> Result<()> {
+    use egodrive_sim::serve::{Pace, ServeOptions, WaitMode};
+    let opts = ServeOptions {
+        domain: domain.parse()?,
+        pace: match pace {
+            PaceArg::LockStep => Pace::LockStep,
+            PaceArg::RealTime => Pace::RealTime,
+        },
+        wait: match wait {
+            WaitArg::Blocking => WaitMode::Blocking,
+            WaitArg::BusyPoll => WaitMode::BusyPoll,
+        },
+        seed,
+        max_steps,
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let stats = egodrive_sim::serve::serve(config, &opts, &stop)?;
+    println!("served {} steps ({} agent-steps missed, {} resets)", stats.steps, stats.missed, stats.resets);
+    Ok(())
+}
+
 fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -89,11 +89,31 @@ impl Default for TrainConfig {
     }
 }
 
+/// The runtime's limits in training: a margin inside the simulated controller's acceptance
+/// ranges. Independent Gaussian noise on six knots is never accepted by a controller with
+/// Apollo's ranges (measured: 0 % at σ = 0.37, at most 2–31 % at σ = 0.01); the cage repairs
+/// a plan toward its smooth core until it satisfies these limits, so exploration drives.
+pub fn training_limits(sim: &SimConfig) -> SafetyLimits {
+    sim.controller.safety_limits_within(SafetyLimits::default())
+}
+
+/// The simulator of the presets: `sim` with the placement reward raised from 0.05 to 0.25.
+/// Placement (the share of the planned trajectory on the pavement) is the one term that
+/// answers a steering choice at once; with 0.05 the first signal of a missed bend was the
+/// off-road penalty seconds later, and learning to follow bends was slow.
+pub fn training_sim(sim: SimConfig) -> SimConfig {
+    let reward = egodrive_sim::config::RewardWeights { placement: 0.25, ..sim.reward };
+    SimConfig { reward, ..sim }
+}
+
 /// Named starting points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
     /// Sized for 2 CPU cores and ≤ 15 minutes: 42×42 input, 64-unit heads.
     Quick,
+    /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
+    /// steps (about 2 minutes alone on 2 cores), so a 10-trial study fits in 30 minutes.
+    QuickTrial,
     /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
     Paper,
 }
@@ -103,8 +123,12 @@ impl std::str::FromStr for Preset {
     fn from_str(s: &str) -> Result<Self, ConfigError> {
         match s {
             "quick" => Ok(Preset::Quick),
+            "quick-trial" => Ok(Preset::QuickTrial),
             "paper" => Ok(Preset::Paper),
-            other => Err(ConfigError { key: "preset", reason: format!("unknown preset `{other}` (quick, paper)") }),
+            other => Err(ConfigError {
+                key: "preset",
+                reason: format!("unknown preset `{other}` (quick, quick-trial, paper)"),
+            }),
         }
     }
 }
@@ -127,8 +151,8 @@ impl TrainConfig {
                 seed: 1,
                 ppo: PpoConfig::default(),
                 network: NetworkShape::PAPER,
-                sim: SimConfig::default(),
-                limits: SafetyLimits::default(),
+                sim: training_sim(SimConfig::default()),
+                limits: training_limits(&SimConfig::default()),
             },
             Preset::Quick => Self {
                 seed: 1,
@@ -136,8 +160,9 @@ impl TrainConfig {
                     batch_size: 256,
                     buffer_size: 4096,
                     time_horizon: 64,
-                    max_updates: 200,
+                    max_updates: 120,
                     patience: 60,
+                    beta: 1e-3,
                     ..PpoConfig::default()
                 },
                 network: NetworkShape {
@@ -146,9 +171,15 @@ impl TrainConfig {
                     critic_hidden: [64, 64],
                     ..NetworkShape::PAPER
                 },
-                sim: SimConfig { max_episode_steps: 600, ..SimConfig::default() },
-                limits: SafetyLimits::default(),
+                sim: training_sim(SimConfig { max_episode_steps: 600, ..SimConfig::default() }),
+                limits: training_limits(&SimConfig::default()),
             },
+            Preset::QuickTrial => {
+                let mut c = Self::preset(Preset::Quick);
+                // The buffer holds the largest batch of the paper's range (2,560).
+                (c.ppo.buffer_size, c.ppo.max_updates, c.ppo.patience) = (3072, 15, 15);
+                c
+            }
         }
     }
 
@@ -245,7 +276,7 @@ mod tests {
 
     #[test]
     fn presets_are_valid_and_the_buffer_defaults_to_twenty_batches() {
-        for p in [Preset::Quick, Preset::Paper] {
+        for p in [Preset::Quick, Preset::QuickTrial, Preset::Paper] {
             TrainConfig::preset(p).check().unwrap();
         }
         assert_eq!(TrainConfig::preset(Preset::Paper).ppo.buffer(), 20 * 512);

@@ -4,27 +4,36 @@
 //! rollout, fed the trainer's seeded normal draws; after each update the weights reach it
 //! through the real weight-file format. burn recomputes the forward pass only for gradients.
 //!
+//! - [`bench`]: update and end-to-end training throughput probes;
 //! - [`config`]: [`TrainConfig`] from TOML, with the `quick` and `paper` presets;
+//! - [`eval`]: the deterministic policy on held-out seeds ([`eval::evaluate_policy`]);
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
 //! - [`model`]: the [`ActorCritic`] in burn, with weight-file import and export;
 //! - [`loss`]: clipped surrogate (per-dimension or joint ratio), clipped value loss, entropy;
 //! - [`gae`]: advantages with horizon-cut, time-out and terminal bootstrapping;
 //! - [`buffer`]: per-agent segments and the update buffer;
+//! - [`ipc`]: [`IpcRollout`](ipc::IpcRollout), experience over iceoryx2 from `egodrive-sim serve` and `egodrive-node`;
+//! - [`rollout`]: where experience comes from ([`Rollout`], in-process or over a transport);
 //! - [`run`]: a run folder: config, metrics CSV, best/final policy, learning curve;
 //! - [`schedule`]: linear decay of learning rate, β and ε;
 //! - [`trainer`]: rollouts, updates and early stopping ([`train`]).
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod buffer;
 pub mod config;
+pub mod eval;
 pub mod gae;
+pub mod ipc;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod rollout;
 pub mod run;
 pub mod schedule;
 pub mod trainer;
 
 pub use config::{PpoConfig, Preset, TrainConfig};
 pub use model::{ActorCritic, ActorCriticOutput};
-pub use trainer::{UpdateMetrics, train};
+pub use rollout::{InProcess, Rollout};
+pub use trainer::{UpdateMetrics, train, train_with};

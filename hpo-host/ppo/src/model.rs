@@ -2,12 +2,14 @@
 //! never goes through it: the runtime acts, and a test proves both forward passes agree.
 //!
 //! Initialisation: burn's defaults (Kaiming-uniform weights with gain 1/√3, i.e.
-//! U(±1/√fan_in), the PyTorch convention ML-Agents inherits) and a state-independent
-//! log-std of [`INITIAL_LOG_STD`].
+//! U(±1/√fan_in), the PyTorch convention ML-Agents inherits), except the mean head, drawn
+//! from N(0, [`MEAN_HEAD_STD`]²) so that the first policy's mean is nearly the same for
+//! every image (straight ahead at half the speed range: the CleanRL/SB3 practice of a
+//! small final actor layer), and a state-independent log-std of [`INITIAL_LOG_STD`].
 
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{Linear, LinearConfig};
+use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
@@ -19,7 +21,10 @@ use egodrive_shared::{NetworkShape, WeightFile};
 pub const LOG_STD_RANGE: (f32, f32) = (-20.0, 2.0);
 
 /// Initial log standard deviation of the policy.
-pub const INITIAL_LOG_STD: f32 = -1.0;
+pub const INITIAL_LOG_STD: f32 = -1.6;
+
+/// Standard deviation of the mean head's initial weights and biases.
+pub const MEAN_HEAD_STD: f64 = 0.01;
 
 /// The actor-critic of DESIGN §4.
 #[derive(Module, Debug)]
@@ -59,9 +64,12 @@ impl ActorCritic {
             conv2: Conv2dConfig::new([c1, c2], [CONV2_KERNEL; 2]).with_stride([CONV2_STRIDE; 2]).init(device),
             actor1: LinearConfig::new(flat, a1).init(device),
             actor2: LinearConfig::new(a1, a2).init(device),
-            mean: LinearConfig::new(a2, ACTION_DIM).init(device),
-            // σ ≈ 0.37: most early samples stay inside the [−1, 1] the cage clamps to (ML-Agents
-            // reaches a similar spread by clipping N(μ, 1) to ±3 and dividing by 3).
+            mean: LinearConfig::new(a2, ACTION_DIM)
+                .with_initializer(Initializer::Normal { mean: 0.0, std: MEAN_HEAD_STD })
+                .init(device),
+            // σ ≈ 0.2: on a lateral knot ±2.4 m, which the cage's smooth repair turns into a
+            // curvature spread of about ±0.005 1/m (a 200 m radius), the scale of the bends;
+            // σ ≈ 0.37 made the executed curvature a random ±limit every step.
             log_std: Param::from_tensor(Tensor::full([ACTION_DIM], INITIAL_LOG_STD, device)),
             critic1: LinearConfig::new(flat, k1).init(device),
             critic2: LinearConfig::new(k1, k2).init(device),

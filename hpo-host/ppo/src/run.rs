@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use crate::config::TrainConfig;
 use crate::metrics::{MetricsError, MetricsLog, learning_curve_svg};
-use crate::trainer::{TrainError, TrainReport, train};
+use crate::rollout::InProcess;
+use crate::trainer::{Checkpoint, TrainError, TrainReport, train_with};
 
 /// Why a run could not complete.
 #[derive(Debug, thiserror::Error)]
@@ -27,6 +28,14 @@ pub enum RunError {
     /// The config could not be serialised.
     #[error("serialising the config: {0}")]
     Config(#[from] toml::ser::Error),
+    /// A run folder's config could not be read back.
+    #[error("{path}: {reason}")]
+    Resume {
+        /// The file.
+        path: PathBuf,
+        /// Why it cannot be resumed.
+        reason: String,
+    },
 }
 
 /// The files of a run folder.
@@ -42,6 +51,8 @@ pub struct RunFiles {
     pub final_policy: PathBuf,
     /// `learning_curve.svg`.
     pub curve: PathBuf,
+    /// `checkpoint.bin`: where the run stands after its last update (replaced atomically).
+    pub checkpoint: PathBuf,
 }
 
 impl RunFiles {
@@ -53,6 +64,7 @@ impl RunFiles {
             best_policy: dir.join("best.policy"),
             final_policy: dir.join("final.policy"),
             curve: dir.join("learning_curve.svg"),
+            checkpoint: dir.join("checkpoint.bin"),
         }
     }
 }
@@ -61,29 +73,80 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
     std::fs::write(path, bytes).map_err(|source| RunError::Io { path: path.to_owned(), source })
 }
 
+/// Writes `bytes` to `path` through a temporary file and a rename, so a kill leaves either
+/// the old file or the new one, never half of one.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    let tmp = path.with_extension("tmp");
+    write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).map_err(|source| RunError::Io { path: path.to_owned(), source })
+}
+
+/// Reads the checkpoint of the run in `dir`, if it has one, after checking that the run used
+/// `cfg` (a different config cannot be continued).
+pub fn read_checkpoint(dir: &Path, cfg: &TrainConfig) -> Result<Option<Checkpoint>, RunError> {
+    let files = RunFiles::in_dir(dir);
+    let Ok(bytes) = std::fs::read(&files.checkpoint) else { return Ok(None) };
+    let refuse = |path: &Path, reason: String| RunError::Resume { path: path.to_owned(), reason };
+    let text = std::fs::read_to_string(&files.config).map_err(|e| refuse(&files.config, e.to_string()))?;
+    let saved = TrainConfig::from_toml(&text).map_err(|e| refuse(&files.config, e.to_string()))?;
+    if &saved != cfg {
+        return Err(refuse(&files.config, "the run was started with a different config; use another --out".into()));
+    }
+    let c: Checkpoint = postcard::from_bytes(&bytes).map_err(|e| refuse(&files.checkpoint, e.to_string()))?;
+    Ok(Some(c))
+}
+
 /// Trains with `cfg` into `dir` (created if missing), with a progress bar unless `quiet`.
-pub fn train_to_dir(cfg: &TrainConfig, dir: &Path, quiet: bool) -> Result<TrainReport, RunError> {
+/// With `resume`, a run already in `dir` continues from its last checkpoint.
+pub fn train_to_dir(cfg: &TrainConfig, dir: &Path, quiet: bool, resume: bool) -> Result<TrainReport, RunError> {
+    let mut rollout = InProcess::new(cfg.sim.clone()).map_err(RunError::Train)?;
+    train_to_dir_with(cfg, dir, quiet, resume, &mut rollout)
+}
+
+/// [`train_to_dir`] with experience from `rollout` (e.g. [`IpcRollout`](crate::ipc::IpcRollout)
+/// for `--transport ipc`).
+pub fn train_to_dir_with(
+    cfg: &TrainConfig,
+    dir: &Path,
+    quiet: bool,
+    resume: bool,
+    rollout: &mut dyn crate::rollout::Rollout,
+) -> Result<TrainReport, RunError> {
     std::fs::create_dir_all(dir).map_err(|source| RunError::Io { path: dir.to_owned(), source })?;
     let files = RunFiles::in_dir(dir);
+    let checkpoint = if resume { read_checkpoint(dir, cfg)? } else { None };
     write(&files.config, toml::to_string(cfg)?.as_bytes())?;
+    // The CSV is rewritten from the checkpoint: rows of an update after it were lost work.
     let mut log = MetricsLog::create(&files.metrics)?;
+    for m in checkpoint.iter().flat_map(|c| &c.metrics) {
+        log.append(m)?;
+    }
     let bar =
         if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(cfg.ppo.max_updates as u64) };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] update {pos}/{len} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut log_error = None;
-    let report = train(cfg, |m| {
+    if let Some(c) = &checkpoint {
+        bar.set_position(c.next_update as u64);
+        log::info!("resuming {} at update {}", dir.display(), c.next_update);
+    }
+    let mut side_error = None;
+    let report = train_with(cfg, rollout, checkpoint, |m, c| {
         bar.set_position(m.update as u64 + 1);
         bar.set_message(format!("return {:.1} | {:.0} steps/s", m.mean_return, m.steps_per_second));
-        if let Err(e) = log.append(m) {
-            log_error.get_or_insert(e);
+        let saved = log.append(m).map_err(RunError::from).and_then(|()| {
+            let bytes = postcard::to_allocvec(c)
+                .map_err(|e| RunError::Resume { path: files.checkpoint.clone(), reason: e.to_string() })?;
+            write_atomic(&files.checkpoint, &bytes)
+        });
+        if let Err(e) = saved {
+            side_error.get_or_insert(e);
         }
     })?;
     bar.finish();
-    if let Some(e) = log_error {
-        return Err(e.into());
+    if let Some(e) = side_error {
+        return Err(e);
     }
     write(&files.best_policy, &report.best_policy)?;
     write(&files.final_policy, &report.final_policy)?;

@@ -13,10 +13,10 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::WeightFile;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, SafetyRule};
-use egodrive_sim::VecEnv;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -26,6 +26,7 @@ use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages}
 use crate::config::TrainConfig;
 use crate::loss::{Targets, ppo_loss};
 use crate::model::ActorCritic;
+use crate::rollout::{InProcess, Rollout};
 use crate::schedule::LinearSchedule;
 
 /// Why training could not run.
@@ -43,6 +44,12 @@ pub enum TrainError {
     /// The runtime refused the exported policy.
     #[error("the runtime refused the exported policy: {0}")]
     Runtime(egodrive_runtime::LoadError),
+    /// A checkpoint to resume from cannot be used.
+    #[error("the checkpoint cannot be resumed: {0}")]
+    Checkpoint(String),
+    /// The iceoryx2 transport to the simulator and node failed (`--transport ipc`).
+    #[error("transport: {0}")]
+    Transport(#[from] egodrive_ipc::IpcError),
     /// A truncated step came without its final observation.
     #[error("a truncated episode of agent {agent} carried no final observation")]
     MissingFinalObservation {
@@ -68,8 +75,44 @@ pub struct TrainReport {
     pub stopped_early: bool,
 }
 
+/// Where a run stands after an update: enough to continue it after a kill.
+///
+/// A resumed run continues the update count, the schedules, the best-so-far and the early
+/// stop from here, with the network's weights as they were. Two things restart: Adam's
+/// moment estimates (they start from zero again, as at the first update) and the agents'
+/// episodes (the simulator and the noise are re-seeded from the run's seed and this update).
+/// So a resumed run is a valid continuation, not a bit-identical replay of an unbroken one.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    /// The next update to run.
+    pub next_update: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Updates since the best return last improved.
+    pub since_best: usize,
+    /// Best mean return so far.
+    pub best_return: f32,
+    /// The update that reached it.
+    pub best_update: usize,
+    /// Every update's metrics so far.
+    pub metrics: Vec<UpdateMetrics>,
+    /// The current weights, in the runtime's weight-file format.
+    pub weights: Vec<u8>,
+    /// The best update's weights.
+    pub best_policy: Vec<u8>,
+}
+
+/// The seed of the simulator and noise streams of a run resumed at `update`.
+pub fn resume_seed(seed: u64, update: usize) -> u64 {
+    // SplitMix64 finaliser: resumed streams are unrelated to the first one and to each other.
+    let mut z = seed ^ (update as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// One row of the per-update metrics.
-#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(missing_docs)] // each field is the metric its name says; units in the CSV header
 pub struct UpdateMetrics {
     pub update: usize,
@@ -108,16 +151,40 @@ pub fn network_input(obs: &Observation, downsample: usize) -> Vec<u8> {
     out
 }
 
-/// Trains a policy with `cfg`; `on_update` sees each update's metrics as they come.
+/// Trains a policy with `cfg` in this process; `on_update` sees each update's metrics as they come.
 pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Result<TrainReport, TrainError> {
+    cfg.check()?;
+    let mut rollout = InProcess::new(cfg.sim.clone())?;
+    train_with(cfg, &mut rollout, None, |m, _| on_update(m))
+}
+
+/// Trains a policy with `cfg` on the experience of `rollout` (in-process or over a
+/// transport), from scratch or from `resume`; after each update `on_update` sees its
+/// metrics and the checkpoint to persist.
+pub fn train_with(
+    cfg: &TrainConfig,
+    rollout: &mut dyn Rollout,
+    resume: Option<Checkpoint>,
+    mut on_update: impl FnMut(&UpdateMetrics, &Checkpoint),
+) -> Result<TrainReport, TrainError> {
     cfg.check()?;
     let device = Device::flex().autodiff();
     device.seed(cfg.seed);
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let start = resume.as_ref().map_or(0, |c| c.next_update);
+    let stream_seed = if start == 0 { cfg.seed } else { resume_seed(cfg.seed, start) };
+    let mut rng = ChaCha8Rng::seed_from_u64(stream_seed);
     let mut model = ActorCritic::init(&cfg.network, &device);
+    if let Some(c) = &resume {
+        let aligned = AlignedBytes::from_slice(&c.weights);
+        let file = WeightFile::parse(&aligned)
+            .map_err(|e| TrainError::Checkpoint(format!("its weights are refused: {e:?}")))?;
+        if file.shape() != &cfg.network {
+            return Err(TrainError::Checkpoint("its network shape differs from the config's".into()));
+        }
+        model = ActorCritic::from_weight_file(&file, &device);
+    }
     let mut optim = AdamConfig::new().with_epsilon(cfg.ppo.adam_epsilon).init();
-    let mut env = VecEnv::new(cfg.sim.clone())?;
-    env.reset(cfg.seed);
+    rollout.reset(stream_seed)?;
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
     let p = &cfg.ppo;
     let total = p.max_updates as u64;
@@ -126,10 +193,9 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
     let eps = LinearSchedule { start: p.epsilon, end: 0.1, steps: total };
     let d = cfg.network.downsample as usize;
     let side = cfg.network.input_side();
-    let n = env.len();
+    let n = rollout.agents();
     let buffer_size = p.buffer();
     let mut seg = Segmenter::new(n, p.time_horizon, p.gamma, p.lambda);
-    let mut cmds = vec![Command::default(); n];
     let mut report = TrainReport {
         metrics: vec![],
         best_return: f32::NEG_INFINITY,
@@ -140,6 +206,11 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
     };
     let mut env_steps = 0u64;
     let mut since_best = 0;
+    if let Some(c) = resume {
+        (report.metrics, report.best_return, report.best_update, report.best_policy) =
+            (c.metrics, c.best_return, c.best_update, c.best_policy);
+        (env_steps, since_best) = (c.env_steps, c.since_best);
+    }
     let export = |model: &ActorCritic, update: usize| {
         model.valid().to_weight_file(
             &cfg.network,
@@ -161,11 +232,12 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
             },
         )
     };
-    for update in 0..p.max_updates {
+    let mut policy_bytes = export(&model, start)?;
+    for update in start..p.max_updates {
         let started = std::time::Instant::now();
-        let policy_bytes = export(&model, update)?;
         let weights = AlignedBytes::from_slice(&policy_bytes);
         let mut rt = Runtime::new(&weights, rt_cfg).map_err(TrainError::Runtime)?;
+        rollout.load_policy(&policy_bytes)?;
         let mut buffer: Vec<Experience> = Vec::with_capacity(buffer_size + n * p.time_horizon);
         let (mut returns, mut lengths) = (vec![], vec![]);
         let (mut rejects, mut interventions, mut decisions) = (0u64, 0u64, 0u64);
@@ -175,22 +247,20 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
             c.policy.value
         };
         while buffer.len() < buffer_size {
-            let mut inputs = Vec::with_capacity(n);
-            for (obs, cmd) in env.observations().iter().zip(cmds.iter_mut()) {
-                let noise: [f32; ACTION_DIM] = core::array::from_fn(|_| rng.sample(StandardNormal));
-                rt.step(obs, Mode::Sampled(noise), obs.header.timestamp_ns, cmd);
+            let inputs: Vec<Vec<u8>> = rollout.observations().iter().map(|obs| network_input(obs, d)).collect();
+            let noise: Vec<[f32; ACTION_DIM]> =
+                (0..n).map(|_| core::array::from_fn(|_| rng.sample(StandardNormal))).collect();
+            let (cmds, steps) = rollout.act_and_step(&mut rt, &noise)?;
+            let (cmds, steps) = (cmds.to_vec(), steps.to_vec());
+            env_steps += n as u64;
+            for (i, ((st, input), cmd)) in steps.iter().zip(inputs).zip(&cmds).enumerate() {
+                decisions += 1;
                 // Clamping the sampled action is routine; any other rule acting is an intervention.
                 let mut flags = cmd.safety.flags;
                 flags.0 &= !(SafetyRule::ActionClamped as u32);
                 if !flags.is_empty() {
                     interventions += 1;
                 }
-                inputs.push(network_input(obs, d));
-            }
-            let steps = env.step(&cmds)?.to_vec();
-            env_steps += n as u64;
-            for (i, (st, input)) in steps.iter().zip(inputs).enumerate() {
-                decisions += 1;
                 if !st.controller.is_accepted() {
                     rejects += 1;
                 }
@@ -204,7 +274,7 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
                     Boundary::Continue
                 };
                 let cuts = matches!(boundary, Boundary::Continue) && seg.open_len(i) + 1 >= p.time_horizon;
-                let next_value = match env.observations().get(i) {
+                let next_value = match rollout.observations().get(i) {
                     Some(next) if cuts => value_of(&mut rt, next),
                     _ => 0.0,
                 };
@@ -212,7 +282,7 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
                     returns.push(st.episode_return);
                     lengths.push(st.episode_steps as f32);
                 }
-                let c = &cmds[i].policy;
+                let c = &cmd.policy;
                 let step =
                     Step { input, action: c.raw_action, log_prob: c.log_prob, value: c.value, reward: st.reward };
                 seg.push(i, step, boundary, next_value, &mut buffer);
@@ -289,19 +359,32 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
             steps_per_second: buffer.len() as f32 / started.elapsed().as_secs_f32(),
         };
         log::info!("update {update}: mean return {mr:.2} over {} episodes", returns.len());
-        on_update(&m);
         report.metrics.push(m);
         if mr.is_finite() && mr > report.best_return {
             (report.best_return, report.best_update, report.best_policy) = (mr, update, policy_bytes);
             since_best = 0;
         } else {
             since_best += 1;
-            if since_best >= p.patience {
-                report.stopped_early = true;
-                break;
-            }
+        }
+        policy_bytes = export(&model, update + 1)?;
+        let checkpoint = Checkpoint {
+            next_update: update + 1,
+            env_steps,
+            since_best,
+            best_return: report.best_return,
+            best_update: report.best_update,
+            metrics: report.metrics.clone(),
+            weights: policy_bytes.clone(),
+            best_policy: report.best_policy.clone(),
+        };
+        if let Some(last) = report.metrics.last() {
+            on_update(last, &checkpoint);
+        }
+        if since_best >= p.patience {
+            report.stopped_early = true;
+            break;
         }
     }
-    report.final_policy = export(&model, report.metrics.len())?;
+    report.final_policy = policy_bytes;
     Ok(report)
 }

@@ -1,7 +1,7 @@
 //! A policy weight file driving, through the deployed runtime (network, expansion, cage).
 
 use egodrive_runtime::{LoadError, Mode, Runtime, RuntimeConfig};
-use egodrive_shared::Command;
+use egodrive_shared::{Command, SafetyLimits};
 
 use super::Driver;
 use crate::env::VecEnv;
@@ -16,8 +16,14 @@ impl<'w> PolicyDriver<'w> {
     /// Loads `weights` (16-byte aligned, e.g. from `AlignedBytes`) with the trajectory scaling
     /// and the camera of `env`'s config and the default safety limits.
     pub fn new(weights: &'w [u8], env: &VecEnv) -> Result<Self, LoadError> {
+        Self::with_limits(weights, env, SafetyLimits::default())
+    }
+
+    /// [`new`](Self::new) with the cage's `limits` (a policy is evaluated with the limits
+    /// it was trained under).
+    pub fn with_limits(weights: &'w [u8], env: &VecEnv, limits: SafetyLimits) -> Result<Self, LoadError> {
         let c = env.config();
-        let config = RuntimeConfig { trajectory: c.trajectory, camera: c.camera, ..RuntimeConfig::default() };
+        let config = RuntimeConfig { trajectory: c.trajectory, camera: c.camera, limits };
         Ok(Self { runtime: Runtime::new(weights, config)? })
     }
 }

@@ -7,7 +7,7 @@ use egodrive_hpo::engine::OptimizerSettings;
 use egodrive_hpo::objective::{CommandObjective, TrialInput, TrialOutput};
 use egodrive_hpo::proposal::{BatchStrategy, Lie};
 use egodrive_hpo::space::SearchSpaceSpec;
-use egodrive_hpo::storage::{self, SqliteStore, StudyStore};
+use egodrive_hpo::storage::{self, SqliteStore, StorageUrl, StudyStore};
 use egodrive_hpo::study::{self, Preset, StudySpec};
 use egodrive_hpo::synthetic::{SyntheticFunction, SyntheticObjective};
 use std::io::{Read, Write};
@@ -29,12 +29,18 @@ enum Cmd {
     Bench(BenchCmd),
     /// Run (or resume) a study: initial design, then EGO, trials in child processes.
     Study(StudyArgs),
+    /// Join a study in a shared store (PostgreSQL) as one of many workers, on any machine.
+    Worker(crate::cluster::WorkerArgs),
     /// List a study's trials (table or CSV).
     Trials(TrialsArgs),
+    /// Write a study's report (HTML, Markdown, SVG, CSV); works while the study runs.
+    Report(ReportArgs),
     /// Evaluate a synthetic function on the trial JSON read from stdin (a study's trial child).
     EvalSynthetic(EvalSyntheticArgs),
     /// Train a PPO policy: metrics CSV, best/final policy, learning curve in --out.
     Train(TrainArgs),
+    /// Evaluate a trained policy (deterministic) on held-out seeds (JSON on stdout).
+    Eval(crate::policy::EvalArgs),
 }
 
 #[derive(Args)]
@@ -51,6 +57,9 @@ struct TrainArgs {
     /// Override the number of updates.
     #[arg(long)]
     updates: Option<usize>,
+    /// Continue the run in --out from its last checkpoint (same config), if it has one.
+    #[arg(long)]
+    resume: bool,
     /// Run as a study trial: read the trial JSON from stdin, apply its hyperparameters and
     /// seed, and print the objective JSON as the last stdout line.
     #[arg(long)]
@@ -58,6 +67,26 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Where experience comes from: this process (in-process) or `egodrive-sim serve` and
+    /// `egodrive-node` over iceoryx2 (ipc; bit-identical metrics for the same seed).
+    #[arg(long, value_enum, default_value_t = Transport::InProcess)]
+    transport: Transport,
+    /// iceoryx2 domain of `--transport ipc`.
+    #[arg(long, default_value = "train")]
+    domain: String,
+    /// With `--transport ipc`: attach to a simulator and node already serving the domain
+    /// instead of starting them.
+    #[arg(long)]
+    attach: bool,
+}
+
+/// Where a training run's experience comes from.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Transport {
+    /// Simulator and runtime in this process.
+    InProcess,
+    /// Simulator and runtime node as processes, over iceoryx2 shared memory.
+    Ipc,
 }
 
 #[derive(Args)]
@@ -68,9 +97,17 @@ struct StudyArgs {
     /// A named study instead of a file.
     #[arg(long, value_enum)]
     preset: Option<Preset>,
-    /// The study's SQLite file (default: <name>.sqlite next to the study file, or in the current directory).
+    /// The study's SQLite file (default: <name>.sqlite next to the study file, or in the current
+    /// directory), or a shared store `postgres://user@host/db` (password from PGPASSWORD or the
+    /// URL): then this process creates or attaches to the study and runs as one of its workers.
+    /// Default: $EGODRIVE_STORAGE if set.
     #[arg(long)]
-    storage: Option<PathBuf>,
+    storage: Option<String>,
+    /// With a shared store: create (or check) the study and exit; workers run it.
+    #[arg(long)]
+    create_only: bool,
+    #[command(flatten)]
+    worker: crate::cluster::WorkerFlags,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -78,9 +115,12 @@ struct StudyArgs {
 
 #[derive(Args)]
 struct TrialsArgs {
-    /// The study's SQLite file.
+    /// The study's SQLite file, or a `postgres://` URL (with --name).
     #[arg(long)]
-    study: PathBuf,
+    study: String,
+    /// The study's name in a PostgreSQL store.
+    #[arg(long)]
+    name: Option<String>,
     /// Write CSV instead of a table.
     #[arg(long)]
     csv: bool,
@@ -89,12 +129,35 @@ struct TrialsArgs {
     output: Option<PathBuf>,
 }
 
+#[derive(Args)]
+struct ReportArgs {
+    /// The study's SQLite file, or a `postgres://` URL (with --name).
+    #[arg(long)]
+    study: String,
+    /// The study's name in a PostgreSQL store.
+    #[arg(long)]
+    name: Option<String>,
+    /// Output folder: report.html, report.md, the plots as SVG, and CSV exports.
+    #[arg(long)]
+    out: PathBuf,
+    /// Rows of the top-trials table.
+    #[arg(long, default_value_t = 10)]
+    top_k: usize,
+    /// Skip the GP part of the ablation (one GP refit per input).
+    #[arg(long)]
+    no_gp_ablation: bool,
+}
+
 #[derive(Subcommand)]
 enum BenchCmd {
     /// Repeated seeded EGO runs on a synthetic or command objective.
     Optimizer(OptimizerArgs),
     /// One cold GP fit and one q-point proposal at given sizes.
     Timing(TimingArgs),
+    /// Claims per second of a PostgreSQL store at several worker counts.
+    Claims(crate::cluster::ClaimsArgs),
+    /// PPO update throughput (samples/s) and end-to-end training throughput (env steps/s).
+    Ppo(crate::policy::BenchPpoArgs),
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -197,10 +260,15 @@ pub fn run() -> Result<ExitCode> {
     match cli.command {
         Cmd::Bench(BenchCmd::Optimizer(a)) => bench_optimizer(a),
         Cmd::Bench(BenchCmd::Timing(a)) => bench_timing(a),
+        Cmd::Bench(BenchCmd::Claims(a)) => crate::cluster::bench_claims(a),
+        Cmd::Bench(BenchCmd::Ppo(a)) => crate::policy::bench_ppo(a),
+        Cmd::Worker(a) => crate::cluster::worker(a),
         Cmd::Study(a) => study(a),
         Cmd::Trials(a) => trials(a),
+        Cmd::Report(a) => report(a),
         Cmd::EvalSynthetic(a) => eval_synthetic(a),
         Cmd::Train(a) => train(a),
+        Cmd::Eval(a) => crate::policy::eval(a),
     }
 }
 
@@ -215,7 +283,24 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
         (None, None) => bail!("give --config FILE or --preset NAME"),
     };
     let plan = spec.check()?;
-    let path = a.storage.clone().unwrap_or_else(|| dir.join(format!("{}.sqlite", plan.name)));
+    let url = StorageUrl::from_arg_or_env(a.storage.as_deref())
+        .unwrap_or_else(|| StorageUrl::Sqlite(dir.join(format!("{}.sqlite", plan.name))));
+    let path = match url {
+        StorageUrl::Sqlite(path) => path,
+        shared @ StorageUrl::Postgres(_) => {
+            if a.create_only {
+                let mut store = storage::open_store(&shared, &plan.name)?;
+                let existed = study::create_or_check(&mut store, &plan, std::path::Path::new(&shared.to_string()))?;
+                let verb = if existed { "attached to" } else { "created" };
+                println!(
+                    "{verb} study {} at {shared}; start workers with `egodrive-hpo worker --study {}`",
+                    plan.name, plan.name
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
+            return crate::cluster::run_worker(&shared, &plan.name, Some(&plan), &a.worker, a.quiet);
+        }
+    };
     let mut store = SqliteStore::open(&path)?;
     let exe = std::env::current_exe().context("locating the egodrive-hpo executable")?;
     let bar = if a.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(plan.total as u64) };
@@ -238,11 +323,20 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
 }
 
 fn trials(a: TrialsArgs) -> Result<ExitCode> {
-    if !a.study.exists() {
-        bail!("{} does not exist", a.study.display());
-    }
-    let store = SqliteStore::open(&a.study)?;
-    let header = store.header()?.with_context(|| format!("{} holds no study", a.study.display()))?;
+    let url = StorageUrl::parse(&a.study);
+    let store: Box<dyn StudyStore + Send> = match &url {
+        StorageUrl::Sqlite(path) => {
+            if !path.exists() {
+                bail!("{} does not exist", path.display());
+            }
+            Box::new(SqliteStore::open(path)?)
+        }
+        StorageUrl::Postgres(_) => {
+            let name = a.name.as_deref().context("a postgres:// store needs --name STUDY")?;
+            storage::open_store(&url, name)?
+        }
+    };
+    let header = store.header()?.with_context(|| format!("{url} holds no study"))?;
     let trials = store.trials()?;
     let mut out: Box<dyn std::io::Write> = match &a.output {
         Some(p) => Box::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?),
@@ -261,6 +355,38 @@ fn trials(a: TrialsArgs) -> Result<ExitCode> {
             writeln!(out, "{:>5} {:>8} {:>9} {:>14}  {}", t.number, phase, state, v, params.join("  "))?;
         }
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn report(a: ReportArgs) -> Result<ExitCode> {
+    let url = StorageUrl::parse(&a.study);
+    let store: Box<dyn StudyStore + Send> = match &url {
+        StorageUrl::Sqlite(path) => {
+            if !path.exists() {
+                bail!("{} does not exist", path.display());
+            }
+            Box::new(SqliteStore::open(path)?)
+        }
+        StorageUrl::Postgres(_) => {
+            let name = a.name.as_deref().context("a postgres:// store needs --name STUDY")?;
+            storage::open_store(&url, name)?
+        }
+    };
+    // A PPO training config named in the study file is relative to the working directory, as
+    // for the study's trials.
+    let options =
+        egodrive_hpo::report::ReportOptions { top_k: a.top_k, gp_ablation: !a.no_gp_ablation, base_dir: None };
+    let report = egodrive_hpo::report::Report::from_store(&*store, &options)
+        .with_context(|| format!("analysing {}", a.study))?;
+    let files = report.write(&a.out)?;
+    println!(
+        "report of {} ({} trials, {} complete) in {}: {} files",
+        report.header.name,
+        report.trials.len(),
+        report.counts.complete,
+        a.out.display(),
+        files.len()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -359,7 +485,20 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
         }
     }
     cfg.check()?;
-    let report = egodrive_ppo::run::train_to_dir(&cfg, &out, a.quiet || a.trial)?;
+    let report = match a.transport {
+        Transport::InProcess => egodrive_ppo::run::train_to_dir(&cfg, &out, a.quiet || a.trial, a.resume)?,
+        Transport::Ipc => {
+            let mut opts = egodrive_ppo::ipc::IpcOptions::new(a.domain.parse()?);
+            opts.spawn = !a.attach;
+            let settings = egodrive_ppo::ipc::IpcRuntimeSettings {
+                trajectory: cfg.sim.trajectory,
+                limits: cfg.limits,
+                camera: cfg.sim.camera,
+            };
+            let mut rollout = egodrive_ppo::ipc::IpcRollout::new(&cfg.sim, settings, &opts)?;
+            egodrive_ppo::run::train_to_dir_with(&cfg, &out, a.quiet || a.trial, a.resume, &mut rollout)?
+        }
+    };
     if a.trial {
         let curve = report.metrics.iter().map(|m| m.mean_return as f64).collect();
         println!("{}", serde_json::to_string(&TrialOutput { value: report.best_return as f64, curve })?);

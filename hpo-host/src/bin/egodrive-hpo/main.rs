@@ -3,6 +3,8 @@
 //! Exit codes: 0 success, 1 error, 2 usage error (clap).
 
 mod cli;
+mod cluster;
+mod policy;
 
 use std::process::ExitCode;
 

@@ -1,0 +1,92 @@
+//! Held-out evaluation of a trained policy: the deterministic policy (the mean action)
+//! through the runtime, on seeds training never used.
+
+use egodrive_shared::weights::AlignedBytes;
+use egodrive_sim::eval::{EvalSummary, evaluate};
+use egodrive_sim::{PolicyDriver, VecEnv};
+use serde::Serialize;
+
+use crate::config::TrainConfig;
+use crate::trainer::TrainError;
+
+/// First held-out seed. Training resets the simulator once, from the run's seed (a small
+/// number), and never again, so evaluation seeds from here on are never trained on.
+pub const HELD_OUT_SEED_BASE: u64 = 1_000_000;
+
+/// The `n` held-out seeds `eval` uses.
+pub fn held_out_seeds(n: usize) -> Vec<u64> {
+    (0..n as u64).map(|k| HELD_OUT_SEED_BASE + k).collect()
+}
+
+/// What the deterministic policy did on held-out seeds (one episode per agent and seed).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PolicyEvaluation {
+    /// Seeds evaluated.
+    pub seeds: Vec<u64>,
+    /// Episodes recorded.
+    pub episodes: usize,
+    /// Mean episode return.
+    pub mean_return: f32,
+    /// Standard deviation of the episode return.
+    pub std_return: f32,
+    /// Mean full laps completed per episode.
+    pub mean_laps: f32,
+    /// Share of episodes that completed at least one lap without collision or off-road.
+    pub lap_completion_rate: f32,
+    /// Share of episodes that ended in a collision.
+    pub collision_rate: f32,
+    /// Share of episodes that ended off the road.
+    pub off_road_rate: f32,
+    /// Share of decisions whose trajectory the controller rejected.
+    pub reject_rate: f32,
+    /// Mean disturbance rating D ∈ [0, 10] (comfort; 0 is best).
+    pub mean_disturbance: f32,
+    /// Mean episode length, decisions.
+    pub mean_length: f32,
+}
+
+impl PolicyEvaluation {
+    /// Summarises `summary`.
+    pub fn from_summary(seeds: &[u64], summary: &EvalSummary) -> Self {
+        let e = &summary.episodes;
+        let n = e.len().max(1) as f32;
+        let mean = |f: &dyn Fn(&egodrive_sim::eval::EpisodeRecord) -> f32| e.iter().map(f).sum::<f32>() / n;
+        let mr = summary.mean_return();
+        Self {
+            seeds: seeds.to_vec(),
+            episodes: e.len(),
+            mean_return: mr,
+            std_return: mean(&|r| (r.total_return - mr).powi(2)).sqrt(),
+            mean_laps: mean(&|r| r.laps as f32),
+            lap_completion_rate: summary.lap_completion_rate(),
+            collision_rate: summary.collision_rate(),
+            off_road_rate: summary.off_road_rate(),
+            reject_rate: summary.rejection_rate(),
+            mean_disturbance: mean(&|r| r.mean_disturbance),
+            mean_length: mean(&|r| r.steps as f32),
+        }
+    }
+}
+
+/// Evaluates the weight file `weights` under `cfg`'s simulator and safety limits (the ones it
+/// was trained with) on `seeds`.
+pub fn evaluate_policy(weights: &[u8], cfg: &TrainConfig, seeds: &[u64]) -> Result<PolicyEvaluation, TrainError> {
+    let bytes = AlignedBytes::from_slice(weights);
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    let mut driver = PolicyDriver::with_limits(&bytes, &env, cfg.limits).map_err(TrainError::Runtime)?;
+    let summary = evaluate(&mut env, &mut driver, seeds)?;
+    Ok(PolicyEvaluation::from_summary(seeds, &summary))
+}
+
+/// The scripted baseline driver (and, for scale, the random driver) under `cfg`'s simulator
+/// on `seeds`: the yardsticks a learned policy is judged against.
+pub fn evaluate_reference(cfg: &TrainConfig, seeds: &[u64], random: bool) -> Result<PolicyEvaluation, TrainError> {
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    let summary = if random {
+        evaluate(&mut env, &mut egodrive_sim::RandomDriver::new(seeds.first().copied().unwrap_or(0)), seeds)?
+    } else {
+        let mut driver = egodrive_sim::BaselineDriver::new(egodrive_sim::drivers::BaselineConfig::default());
+        evaluate(&mut env, &mut driver, seeds)?
+    };
+    Ok(PolicyEvaluation::from_summary(seeds, &summary))
+}

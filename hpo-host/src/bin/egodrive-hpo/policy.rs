@@ -1,0 +1,88 @@
+//! `egodrive-hpo eval`: a trained policy on held-out seeds.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use egodrive_ppo::eval::{evaluate_policy, evaluate_reference, held_out_seeds};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `eval`.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The policy (weight file), e.g. runs/train/best.policy.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Held-out seeds to evaluate (one episode per agent and seed).
+    #[arg(long, default_value_t = 20)]
+    seeds: usize,
+    /// The training config the policy was trained with (default: config.toml beside the
+    /// policy, else the quick preset). Its simulator and safety limits are used.
+    #[arg(long, conflicts_with = "preset")]
+    config: Option<PathBuf>,
+    /// A named config instead: quick, paper.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Episode length limit in decisions (default: the config's).
+    #[arg(long)]
+    max_episode_steps: Option<u32>,
+    /// Also evaluate the scripted baseline and the random driver on the same seeds and
+    /// config (the yardsticks), printed beside the policy's figures.
+    #[arg(long)]
+    references: bool,
+}
+
+/// Runs `eval`, printing the evaluation as JSON.
+pub fn eval(a: EvalArgs) -> Result<ExitCode> {
+    let beside = a.policy.parent().map(|d| d.join("config.toml")).filter(|p| p.exists());
+    let mut cfg = match (a.config.or(if a.preset.is_none() { beside } else { None }), &a.preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
+        (None, None) => egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick),
+    };
+    if let Some(n) = a.max_episode_steps {
+        cfg.sim.max_episode_steps = n;
+    }
+    let weights = std::fs::read(&a.policy).with_context(|| format!("reading {}", a.policy.display()))?;
+    let seeds = held_out_seeds(a.seeds);
+    let report =
+        evaluate_policy(&weights, &cfg, &seeds).with_context(|| format!("evaluating {}", a.policy.display()))?;
+    if a.references {
+        let baseline = evaluate_reference(&cfg, &seeds, false)?;
+        let random = evaluate_reference(&cfg, &seeds, true)?;
+        let all = serde_json::json!({ "policy": report, "baseline": baseline, "random": random });
+        println!("{}", serde_json::to_string_pretty(&all)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Arguments of `bench ppo`.
+#[derive(Args)]
+pub struct BenchPpoArgs {
+    /// Network and sim of this preset: quick, paper.
+    #[arg(long, default_value = "quick")]
+    preset: String,
+    /// Minibatch size of the update probe.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Timed minibatch updates.
+    #[arg(long, default_value_t = 20)]
+    iterations: usize,
+    /// Training updates of the end-to-end probe (0: skip it).
+    #[arg(long, default_value_t = 3)]
+    updates: usize,
+}
+
+/// Runs `bench ppo`, printing JSON.
+pub fn bench_ppo(a: BenchPpoArgs) -> Result<ExitCode> {
+    let cfg = egodrive_ppo::TrainConfig::preset(a.preset.parse()?);
+    let update = egodrive_ppo::bench::update_throughput(&cfg.network, a.batch, a.iterations, cfg.seed);
+    let training = if a.updates > 0 { Some(egodrive_ppo::bench::training_throughput(&cfg, a.updates)?) } else { None };
+    let out = serde_json::json!({ "preset": a.preset, "update": update, "training": training });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(ExitCode::SUCCESS)
+}

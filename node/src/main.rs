@@ -1,0 +1,80 @@
+//! `egodrive-node`: the runtime behind iceoryx2 (see the library docs).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::{Parser, ValueEnum};
+use egodrive_ipc::{RuntimeSettings, WaitMode};
+use egodrive_node::{NodeOptions, NoiseSource};
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum WaitArg {
+    /// Sleep on iceoryx2 events (WaitSet).
+    Blocking,
+    /// Spin on the subscribers.
+    BusyPoll,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum NoiseArg {
+    /// Act on the policy's mean (deployment, HIL).
+    Deterministic,
+    /// Act in sampled mode with the trainer's draws (training).
+    Trainer,
+}
+
+#[derive(Parser)]
+#[command(name = "egodrive-node", about = "egodrive's runtime behind iceoryx2")]
+struct Cli {
+    /// iceoryx2 domain: only processes of the same domain see each other.
+    #[arg(long, default_value = "default")]
+    domain: String,
+    /// Weight file to start with (default settings); otherwise wait for the policy service.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Blocking or busy-poll waiting.
+    #[arg(long, value_enum, default_value_t = WaitArg::Blocking)]
+    wait: WaitArg,
+    /// Noise source.
+    #[arg(long, value_enum, default_value_t = NoiseArg::Deterministic)]
+    noise: NoiseArg,
+    /// Watchdog deadline for observations, ms.
+    #[arg(long, default_value_t = 200)]
+    deadline_ms: u64,
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let mut opts = NodeOptions::new(cli.domain.parse()?);
+    opts.wait = match cli.wait {
+        WaitArg::Blocking => WaitMode::Blocking,
+        WaitArg::BusyPoll => WaitMode::BusyPoll,
+    };
+    opts.noise = match cli.noise {
+        NoiseArg::Deterministic => NoiseSource::Deterministic,
+        NoiseArg::Trainer => NoiseSource::Trainer,
+    };
+    opts.deadline = Duration::from_millis(cli.deadline_ms.max(1));
+    let initial = match &cli.policy {
+        Some(p) => {
+            Some((std::fs::read(p).with_context(|| format!("reading {}", p.display()))?, RuntimeSettings::default()))
+        }
+        None => None,
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let stats = egodrive_node::run(&opts, initial, &stop)?;
+    println!("node: {} commands, {} watchdog stops, {} policies", stats.commands, stats.watchdog, stats.policies);
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("egodrive-node: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,186 @@
+#!/usr/bin/env python3
+"""A HIL client on the iceoryx2 PyPI bindings: it takes the place of egodrive-node.
+
+It subscribes to egodrive's observations (`egodrive::ObservationV1`) in a domain and answers
+each with a `egodrive::CommandV1` that echoes the observation's identity and carries a
+trivial plan (the controller rejects it, but the simulator counts the step as answered).
+The ctypes structs mirror `ipc/src/payload.rs` field for field (sizes are checked below).
+
+    python3 scripts/hil_client.py --domain rig1 --steps 20
+
+Prints one line per answered observation: `answered <tick> <agent> <sequence>`.
+"""
+
+import argparse
+import ctypes
+import sys
+import time
+
+import iceoryx2 as iox2
+
+IMAGE_LEN = 84 * 84 * 3
+ACTION_DIM = 12
+TRAJECTORY_POINTS = 23
+
+
+class Frame(ctypes.Structure):
+    _fields_ = [("tick", ctypes.c_uint64), ("reset_id", ctypes.c_uint32), ("agent", ctypes.c_uint32)]
+
+
+class ObservationHeader(ctypes.Structure):
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("agent", ctypes.c_uint32),
+        ("sequence", ctypes.c_uint64),
+        ("timestamp_ns", ctypes.c_uint64),
+        ("height", ctypes.c_uint16),
+        ("width", ctypes.c_uint16),
+        ("channels", ctypes.c_uint16),
+        ("reserved", ctypes.c_uint16),
+    ]
+
+
+class EgoState(ctypes.Structure):
+    _fields_ = [
+        ("speed", ctypes.c_float),
+        ("accel", ctypes.c_float),
+        ("yaw_rate", ctypes.c_float),
+        ("steering", ctypes.c_float),
+        ("timestamp_ns", ctypes.c_uint64),
+    ]
+
+
+class Observation(ctypes.Structure):
+    _fields_ = [("header", ObservationHeader), ("ego", EgoState), ("pixels", ctypes.c_uint8 * IMAGE_LEN)]
+
+
+class ObservationV1(ctypes.Structure):
+    _fields_ = [("frame", Frame), ("observation", Observation)]
+
+    @staticmethod
+    def type_name() -> str:
+        return "egodrive::ObservationV1"
+
+
+class CommandHeader(ctypes.Structure):
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("agent", ctypes.c_uint32),
+        ("sequence", ctypes.c_uint64),
+        ("timestamp_ns", ctypes.c_uint64),
+        ("policy_id", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+
+class SafetyReport(ctypes.Structure):
+    _fields_ = [
+        ("flags", ctypes.c_uint32),
+        ("clamped_values", ctypes.c_uint16),
+        ("fallback_used", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8),
+        ("blend", ctypes.c_float),
+        ("stop_distance", ctypes.c_float),
+    ]
+
+
+class PolicyOutput(ctypes.Structure):
+    _fields_ = [
+        ("raw_action", ctypes.c_float * ACTION_DIM),
+        ("mean", ctypes.c_float * ACTION_DIM),
+        ("log_std", ctypes.c_float * ACTION_DIM),
+        ("log_prob", ctypes.c_float * ACTION_DIM),
+        ("value", ctypes.c_float),
+    ]
+
+
+class Command(ctypes.Structure):
+    _fields_ = [
+        ("header", CommandHeader),
+        ("trajectory", ctypes.c_float * (TRAJECTORY_POINTS * 10)),
+        ("safety", SafetyReport),
+        ("policy", PolicyOutput),
+    ]
+
+
+class CommandV1(ctypes.Structure):
+    _fields_ = [
+        ("frame", Frame),
+        ("policy_seq", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+        ("command", Command),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "egodrive::CommandV1"
+
+
+assert ctypes.sizeof(ObservationV1) == 21240, ctypes.sizeof(ObservationV1)
+assert ctypes.sizeof(CommandV1) == 1200, ctypes.sizeof(CommandV1)
+
+
+def open_pubsub(node, name, payload, history):
+    # Must request what the Rust side creates (ipc/src/lib.rs `Services`), or opening fails.
+    return (
+        node.service_builder(iox2.ServiceName.new(name))
+        .publish_subscribe(payload)
+        .history_size(history)
+        .subscriber_max_buffer_size(128)
+        .subscriber_max_borrowed_samples(4)
+        .enable_safe_overflow(True)
+        .max_publishers(4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .open_or_create()
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--domain", default="default")
+    ap.add_argument("--steps", type=int, default=20, help="observations to answer, then exit")
+    ap.add_argument("--timeout", type=float, default=30.0)
+    args = ap.parse_args()
+
+    config = iox2.config.default()
+    config.global_cfg.prefix = iox2.FileName.new(f"egd_{args.domain}_")
+    node = iox2.NodeBuilder.new().name(iox2.NodeName.new("egodrive-node")).config(config).create(iox2.ServiceType.Ipc)
+    observations = open_pubsub(node, "egodrive/observation", ObservationV1, 32).subscriber_builder().create()
+    commands = open_pubsub(node, "egodrive/command", CommandV1, 0).publisher_builder().create()
+    wake_sim = (
+        node.service_builder(iox2.ServiceName.new("egodrive/wake/sim"))
+        .event()
+        .max_notifiers(8)
+        .max_listeners(4)
+        .max_nodes(16)
+        .open_or_create()
+        .notifier_builder()
+        .create()
+    )
+
+    answered = 0
+    deadline = time.monotonic() + args.timeout
+    while answered < args.steps and time.monotonic() < deadline:
+        sample = observations.receive()
+        if sample is None:
+            time.sleep(0.0005)
+            continue
+        obs = sample.payload().contents
+        cmd = CommandV1()
+        cmd.frame = obs.frame
+        h = obs.observation.header
+        cmd.command.header.version = 1
+        cmd.command.header.agent = h.agent
+        cmd.command.header.sequence = h.sequence
+        cmd.command.header.timestamp_ns = h.timestamp_ns
+        commands.send_copy(cmd)
+        wake_sim.notify()
+        print(f"answered {obs.frame.tick} {obs.frame.agent} {h.sequence}", flush=True)
+        answered += 1
+    return 0 if answered >= args.steps else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+//! Issue #7: hardware-in-the-loop over iceoryx2 with real processes (`egodrive-sim serve`,
+//! `egodrive-node`, a Python client), each test in its own domain, each wait bounded.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use egodrive_ipc::payload::{COMMAND_WATCHDOG, STEP_MISSED};
+use egodrive_ipc::{CommandV1, Domain, Ipc, Role, Services, StepResultV1, peers};
+use egodrive_shared::{NetworkShape, SafetyRule};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// The folder of the binaries, built once per test run (a no-op when fresh).
+fn bin_dir() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable");
+        let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
+        // Built already (scripts/test.sh builds them first)? Then use them as they are:
+        // a nested cargo would wait for the lock of any build running beside the tests.
+        if dir.join("egodrive-sim").is_file()
+            && dir.join("egodrive-node").is_file()
+            && std::env::var_os("EGODRIVE_REBUILD").is_none()
+        {
+            return dir;
+        }
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "-q", "-p", "egodrive-sim", "-p", "egodrive-node", "--bins"]);
+        if dir.ends_with("release") {
+            cmd.arg("--release");
+        }
+        assert!(cmd.status().expect("cargo build").success(), "building the binaries failed");
+        dir
+    })
+}
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn kill9(&mut self) {
+        self.0.kill().expect("SIGKILL");
+        self.0.wait().expect("reaped");
+    }
+}
+
+fn domain(test: &str) -> Domain {
+    format!("t{}{}", std::process::id(), test).parse().unwrap()
+}
+
+/// A policy file for the node (fresh random weights of the small network).
+fn policy_file(d: &Domain) -> PathBuf {
+    let shape = NetworkShape { downsample: 2, actor_hidden: [32, 32], critic_hidden: [32, 32], ..NetworkShape::PAPER };
+    let bytes = egodrive_tests::host_policy(&shape, 3);
+    let path = std::env::temp_dir().join(format!("egodrive-hil-{d}.policy"));
+    std::fs::write(&path, bytes.as_bytes()).unwrap();
+    path
+}
+
+fn sim(d: &Domain, agents: usize, pace: &str) -> Proc {
+    let cfg = std::env::temp_dir().join(format!("egodrive-hil-{d}-sim.toml"));
+    std::fs::write(&cfg, format!("agents = {agents}\n")).unwrap();
+    let child = Command::new(bin_dir().join("egodrive-sim"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["serve", "--domain", d.as_str(), "--pace", pace])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("egodrive-sim");
+    Proc(child)
+}
+
+fn node(d: &Domain, policy: &PathBuf, deadline_ms: u64) -> Proc {
+    let child = Command::new(bin_dir().join("egodrive-node"))
+        .args(["--domain", d.as_str(), "--deadline-ms", &deadline_ms.to_string(), "--policy"])
+        .arg(policy)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("egodrive-node");
+    Proc(child)
+}
+
+/// Receives from `sub` until `f` says stop (true) or `timeout` passes (panics).
+fn until<T: core::fmt::Debug + ZeroCopySend>(
+    sub: &Subscriber<Ipc, T, ()>,
+    timeout: Duration,
+    what: &str,
+    mut f: impl FnMut(&T) -> bool,
+) {
+    let started = Instant::now();
+    loop {
+        while let Some(s) = sub.receive().expect("receive") {
+            if f(s.payload()) {
+                return;
+            }
+        }
+        assert!(started.elapsed() < timeout, "timed out after {timeout:?} waiting for {what}");
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+#[test]
+fn issue7_killed_sim_makes_the_node_stop_the_car_within_one_deadline() {
+    let d = domain("ks");
+    let deadline = Duration::from_millis(150);
+    let observer = Services::open(&d, Role::Observer).unwrap();
+    let commands = observer.commands.subscriber_builder().create().unwrap();
+    let policy = policy_file(&d);
+    let mut sim = sim(&d, 1, "real-time");
+    let _node = node(&d, &policy, deadline.as_millis() as u64);
+    let mut normal = 0;
+    until(&commands, Duration::from_secs(20), "five normal commands", |c: &CommandV1| {
+        normal += usize::from(c.flags & COMMAND_WATCHDOG == 0);
+        normal >= 5
+    });
+    sim.kill9();
+    let killed = Instant::now();
+    let mut stop: Option<CommandV1> = None;
+    until(&commands, Duration::from_secs(5), "the watchdog's stop", |c: &CommandV1| {
+        if c.flags & COMMAND_WATCHDOG != 0 {
+            stop = Some(c.clone());
+        }
+        stop.is_some()
+    });
+    let stop = stop.unwrap();
+    let after_kill = killed.elapsed();
+    let flags = stop.command.safety.flags;
+    assert!(flags.contains(SafetyRule::MinimumRiskManeuver), "flags {flags:?}");
+    assert!(flags.contains(SafetyRule::InputStale), "flags {flags:?}");
+    assert_eq!(stop.command.safety.fallback_used, 1);
+    // The last observation reached the node at most one decision (100 ms) before the kill;
+    // the stop follows one deadline after it (scheduling slack allowed: 2 cores, shared).
+    assert!(after_kill <= deadline + Duration::from_millis(150), "stop {after_kill:?} after the kill");
+    eprintln!("watchdog stop {after_kill:?} after the kill (deadline {deadline:?})");
+}
+
+#[test]
+fn issue7_killed_node_is_marked_missed_and_a_restarted_node_resumes() {
+    let d = domain("kn");
+    let observer = Services::open(&d, Role::Observer).unwrap();
+    let steps = observer.steps.subscriber_builder().create().unwrap();
+    let policy = policy_file(&d);
+    let _sim = sim(&d, 2, "lock-step");
+    let mut first = node(&d, &policy, 500);
+    let mut answered = 0;
+    until(&steps, Duration::from_secs(20), "answered steps", |s: &StepResultV1| {
+        answered += usize::from(s.flags & STEP_MISSED == 0);
+        answered >= 6
+    });
+    first.kill9();
+    let mut missed_ticks = vec![];
+    until(&steps, Duration::from_secs(10), "missed steps", |s: &StepResultV1| {
+        if s.flags & STEP_MISSED != 0 && s.frame.agent == 0 {
+            missed_ticks.push(s.frame.tick);
+        }
+        missed_ticks.len() >= 3
+    });
+    assert!(missed_ticks.windows(2).all(|w| w[1] > w[0]), "the sim keeps stepping: {missed_ticks:?}");
+    let _second = node(&d, &policy, 500);
+    let mut resumed = 0;
+    until(&steps, Duration::from_secs(20), "answered steps after the restart", |s: &StepResultV1| {
+        if s.flags & STEP_MISSED == 0 {
+            resumed += 1;
+        }
+        resumed >= 6
+    });
+}
+
+fn services_in(d: &Domain) -> usize {
+    let config = d.config().unwrap();
+    let mut n = 0;
+    let _ = <Ipc as iceoryx2::service::Service>::list(&config, |_| {
+        n += 1;
+        CallbackProgression::Continue
+    });
+    n
+}
+
+#[test]
+fn issue7_restarting_everything_after_kill9_leaves_no_stale_services() {
+    let d = domain("rs");
+    let policy = policy_file(&d);
+    for round in 0..2 {
+        let mut s = sim(&d, 1, "lock-step");
+        let mut n = node(&d, &policy, 500);
+        {
+            let observer = Services::open(&d, Role::Observer).unwrap();
+            let steps = observer.steps.subscriber_builder().create().unwrap();
+            let mut answered = 0;
+            until(&steps, Duration::from_secs(20), "answered steps", |st: &StepResultV1| {
+                answered += usize::from(st.flags & STEP_MISSED == 0);
+                answered >= 3
+            });
+        }
+        s.kill9();
+        n.kill9();
+        let cleaned = peers::cleanup_dead(&d.config().unwrap());
+        assert_eq!(cleaned, 2, "round {round}: the sim's and the node's nodes were dead");
+        assert_eq!(peers::count_all(&d.config().unwrap()), 0, "round {round}: no node left");
+        assert_eq!(services_in(&d), 0, "round {round}: no service left");
+    }
+}
+
+#[test]
+fn issue7_python_client_on_the_pypi_bindings_answers_observations() {
+    let python = std::env::var("EGODRIVE_PYTHON").map(PathBuf::from).unwrap_or_else(|_| {
+        let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
+        if venv.is_file() { venv } else { PathBuf::from("python3") }
+    });
+    let has_bindings =
+        Command::new(&python).args(["-c", "import iceoryx2"]).status().map(|s| s.success()).unwrap_or(false);
+    assert!(has_bindings, "{} lacks the iceoryx2 bindings: run scripts/setup.sh", python.display());
+    let d = domain("py");
+    let observer = Services::open(&d, Role::Observer).unwrap();
+    let steps = observer.steps.subscriber_builder().create().unwrap();
+    let _sim = sim(&d, 1, "lock-step");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/hil_client.py");
+    let client = Command::new(&python)
+        .arg(&script)
+        .args(["--domain", d.as_str(), "--steps", "10", "--timeout", "30"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("python client");
+    let mut client = Proc(client);
+    let mut answered = 0;
+    until(&steps, Duration::from_secs(30), "steps answered by the Python client", |s: &StepResultV1| {
+        answered += usize::from(s.flags & STEP_MISSED == 0);
+        answered >= 5
+    });
+    let status = client.0.wait().expect("client exit");
+    assert!(status.success(), "python client failed: {status}");
+}
