@@ -11,7 +11,8 @@
 
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{
-    AskError, Direction, FitSummary, Optimizer, OptimizerConfig, OptimizerSettings, OptimizerSettingsError, TellError,
+    AskError, Direction, FitSummary, Optimizer, OptimizerConfig, OptimizerSettings, OptimizerSettingsError, Proposal,
+    TellError,
 };
 use crate::objective::{CommandObjective, Objective, ObjectiveError, ObjectiveSpec, RunningTrial, TrialInput};
 use crate::space::{ParameterKind, SearchSpace, SearchSpaceSpec, SpaceError};
@@ -316,6 +317,35 @@ fn now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
+/// The EGO trials of ask `batch` from `proposal` (trial seeds continue after the `created`
+/// trials so far) and the fit record stored with them; the single-machine runner and the
+/// multi-machine coordinator both make them here, so both number and seed them alike.
+pub fn ego_trials(
+    plan: &StudyPlan,
+    proposal: &Proposal,
+    created: usize,
+    batch: u64,
+    finished_trials: usize,
+    created_at: f64,
+) -> (Vec<NewTrial>, FitRecord) {
+    let new = proposal
+        .points
+        .iter()
+        .enumerate()
+        .map(|(k, u)| NewTrial {
+            phase: Phase::Ego,
+            unit: u.clone(),
+            params: plan.space.from_unit(u),
+            seed: derive_seed(plan.seed, STREAM_TRIAL, (created + k) as u64 + 1),
+            ask_batch: Some(batch),
+            propose_seconds: Some(proposal.fit.fit_seconds + proposal.propose_seconds),
+            created_at,
+        })
+        .collect();
+    let fit = FitRecord { ask_batch: batch, finished_trials, fit: proposal.fit.clone(), created_at };
+    (new, fit)
+}
+
 /// SplitMix64: independent seeds from the study seed and a counter.
 pub fn derive_seed(seed: u64, stream: u64, index: u64) -> u64 {
     let mut z = seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03) ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15);
@@ -508,27 +538,8 @@ pub fn run<S: StudyStore>(
                 let pending: Vec<Vec<f64>> =
                     running.keys().filter_map(|k| trials.get(k)).map(|t| t.unit.clone()).collect();
                 let proposal = optimizer.ask(n, &pending, derive_seed(plan.seed, STREAM_ASK, next_batch))?;
-                let created_at = now();
-                let new: Vec<NewTrial> = proposal
-                    .points
-                    .iter()
-                    .enumerate()
-                    .map(|(k, u)| NewTrial {
-                        phase: Phase::Ego,
-                        unit: u.clone(),
-                        params: plan.space.from_unit(u),
-                        seed: derive_seed(plan.seed, STREAM_TRIAL, (created + k) as u64 + 1),
-                        ask_batch: Some(next_batch),
-                        propose_seconds: Some(proposal.fit.fit_seconds + proposal.propose_seconds),
-                        created_at,
-                    })
-                    .collect();
-                let fit = FitRecord {
-                    ask_batch: next_batch,
-                    finished_trials: trials.values().filter(|t| t.state.is_finished()).count(),
-                    fit: proposal.fit.clone(),
-                    created_at,
-                };
+                let finished = trials.values().filter(|t| t.state.is_finished()).count();
+                let (new, fit) = ego_trials(plan, &proposal, created, next_batch, finished, now());
                 log_fit(&fit.fit, next_batch);
                 let numbers = store.add_trials(&new, Some(&fit))?;
                 for (number, t) in numbers.into_iter().zip(new) {

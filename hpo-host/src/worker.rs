@@ -27,11 +27,11 @@
 use crate::engine::{Direction, Optimizer};
 use crate::objective::{CommandObjective, RunningTrial};
 use crate::storage::{
-    FitRecord, NewTrial, Phase, StoreError, StudyStore, TrialOutcome, TrialRecord, TrialState, WorkerInfo, unix_now,
+    FitRecord, Phase, StoreError, StudyStore, TrialOutcome, TrialRecord, TrialState, WorkerInfo, unix_now,
 };
 use crate::study::{
-    STREAM_ASK, STREAM_TRIAL, Schedule, StudyError, StudyPlan, StudyProgress, StudySpec, StudySpecError,
-    create_or_check, derive_seed, trial_input,
+    STREAM_ASK, Schedule, StudyError, StudyPlan, StudyProgress, StudySpec, StudySpecError, create_or_check,
+    derive_seed, ego_trials, trial_input,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -206,27 +206,8 @@ impl Coordinator {
         let batch = store.fits()?.last().map(|f| f.ask_batch + 1).unwrap_or(1);
         let proposal =
             self.optimizer.ask(n, &pending, derive_seed(plan.seed, STREAM_ASK, batch)).map_err(StudyError::from)?;
-        let created_at = unix_now();
-        let new: Vec<NewTrial> = proposal
-            .points
-            .iter()
-            .enumerate()
-            .map(|(k, u)| NewTrial {
-                phase: Phase::Ego,
-                unit: u.clone(),
-                params: plan.space.from_unit(u),
-                seed: derive_seed(plan.seed, STREAM_TRIAL, (created + k) as u64 + 1),
-                ask_batch: Some(batch),
-                propose_seconds: Some(proposal.fit.fit_seconds + proposal.propose_seconds),
-                created_at,
-            })
-            .collect();
-        let fit = FitRecord {
-            ask_batch: batch,
-            finished_trials: trials.iter().filter(|t| t.state.is_finished()).count(),
-            fit: proposal.fit.clone(),
-            created_at,
-        };
+        let finished = trials.iter().filter(|t| t.state.is_finished()).count();
+        let (new, fit) = ego_trials(plan, &proposal, created, batch, finished, unix_now());
         log::info!(
             "{}: ask {batch}: {} point(s), {} pending, GP on {} points, LOO R² {:.3}",
             settings.worker_id,
