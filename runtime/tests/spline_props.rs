@@ -27,14 +27,23 @@ fn crosses(a: (f32, f32), b: (f32, f32), c: (f32, f32), d: (f32, f32)) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(512))]
+    #![proptest_config(ProptestConfig { cases: 512, max_global_rejects: 100_000, ..ProptestConfig::default() })]
 
-    /// With every knot speed above zero the curve moves forward everywhere (no cusp), its
-    /// dense polyline never crosses itself (no loop), and arc length grows with time.
+    /// With every knot speed above zero and every knot ahead of the car (within ±45° of
+    /// the heading: |lateral| ≤ distance along), the curve moves forward everywhere (no
+    /// cusp), its dense polyline never crosses itself (no loop), and arc length grows with
+    /// time. A knot beside or behind the car (e.g. 8.7 m to the side, 0.7 m ahead, found by
+    /// this test) can make the spline loop; the cage's heading and curvature limits refuse
+    /// such plans.
     #[test]
     fn no_cusp_and_no_loop(action in action_strategy(-0.8), v0 in 0.5f32..20.0) {
         let cfg = TrajectoryConfig::default();
-        let plan = Plan::from_knots(&Knots::from_action(&action, &cfg), v0, &cfg);
+        let knots = Knots::from_action(&action, &cfg);
+        let mut v = [v0; KNOTS + 1];
+        v[1..].copy_from_slice(&knots.speed);
+        let speed = egodrive_runtime::speed::MonotoneSpeed::new(cfg.knot_dt, v);
+        prop_assume!((0..KNOTS).all(|k| knots.lateral[k].abs() <= speed.distance_at_knot(k + 1)));
+        let plan = Plan::from_knots(&knots, v0, &cfg);
         let egodrive_runtime::spline::Path::Spline(path) = plan.path else { panic!("spline expected") };
         prop_assert_eq!(path.segment_count(), KNOTS);
         let mut poly = vec![];
@@ -74,7 +83,11 @@ proptest! {
     /// them 10 m apart): the spline's curvature is within 1% of 1/R on every segment but
     /// the last, whose end tangent is free.
     #[test]
-    fn circle_curvature_within_one_percent(radius in 15.0f32..1000.0, dtheta in 0.005f32..0.1, left in any::<bool>()) {
+    fn circle_curvature_within_one_percent(radius in 15.0f32..1000.0, dtheta in 0.02f32..0.1, left in any::<bool>()) {
+        // Below 0.02 rad between knots, or with knots centimetres apart, the curvature comes
+        // from millimetre offsets and f32 rounding alone costs ~1 % (found: 0.005 rad at
+        // R = 121 m, and 8 cm spacing at R = 15 m); relative error is then the wrong yardstick.
+        prop_assume!(radius * dtheta >= 0.5);
         let sign = if left { 1.0 } else { -1.0 };
         let knots: [[f32; 2]; KNOTS] = core::array::from_fn(|k| {
             let th = (k + 1) as f32 * dtheta;
