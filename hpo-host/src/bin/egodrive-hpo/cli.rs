@@ -322,9 +322,10 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn trials(a: TrialsArgs) -> Result<ExitCode> {
-    let url = StorageUrl::parse(&a.study);
-    let store: Box<dyn StudyStore + Send> = match &url {
+/// Opens the study store at `url` for reading: an SQLite file must exist (reading never
+/// creates one); a shared store needs the study's name.
+fn open_existing(url: &StorageUrl, name: Option<&str>) -> Result<Box<dyn StudyStore + Send>> {
+    Ok(match url {
         StorageUrl::Sqlite(path) => {
             if !path.exists() {
                 bail!("{} does not exist", path.display());
@@ -332,10 +333,15 @@ fn trials(a: TrialsArgs) -> Result<ExitCode> {
             Box::new(SqliteStore::open(path)?)
         }
         StorageUrl::Postgres(_) => {
-            let name = a.name.as_deref().context("a postgres:// store needs --name STUDY")?;
-            storage::open_store(&url, name)?
+            let name = name.context("a postgres:// store needs --name STUDY")?;
+            storage::open_store(url, name)?
         }
-    };
+    })
+}
+
+fn trials(a: TrialsArgs) -> Result<ExitCode> {
+    let url = StorageUrl::parse(&a.study);
+    let store = open_existing(&url, a.name.as_deref())?;
     let header = store.header()?.with_context(|| format!("{url} holds no study"))?;
     let trials = store.trials()?;
     let mut out: Box<dyn std::io::Write> = match &a.output {
@@ -360,18 +366,7 @@ fn trials(a: TrialsArgs) -> Result<ExitCode> {
 
 fn report(a: ReportArgs) -> Result<ExitCode> {
     let url = StorageUrl::parse(&a.study);
-    let store: Box<dyn StudyStore + Send> = match &url {
-        StorageUrl::Sqlite(path) => {
-            if !path.exists() {
-                bail!("{} does not exist", path.display());
-            }
-            Box::new(SqliteStore::open(path)?)
-        }
-        StorageUrl::Postgres(_) => {
-            let name = a.name.as_deref().context("a postgres:// store needs --name STUDY")?;
-            storage::open_store(&url, name)?
-        }
-    };
+    let store = open_existing(&url, a.name.as_deref())?;
     // A PPO training config named in the study file is relative to the working directory, as
     // for the study's trials.
     let options =
