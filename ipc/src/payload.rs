@@ -65,6 +65,18 @@ pub struct ObservationV1 {
 }
 zero_copy!(ObservationV1, "egodrive::ObservationV1");
 
+impl ObservationV1 {
+    /// Overwrites `self` with `src` as one copy of its 21,240 bytes (what `clone` means for
+    /// this plain-data type), with no temporary on the stack: how a receiver keeps an
+    /// observation past the sample's life in a buffer it allocated once.
+    pub fn copy_from(&mut self, src: &ObservationV1) {
+        // SAFETY: both are valid, aligned `ObservationV1`s and cannot overlap (`&mut` and `&`).
+        // The type holds only integers, floats and arrays of them (the `ZeroCopySend` contract
+        // above) and has no `Drop`, so a bitwise copy is exactly its `Clone`.
+        unsafe { core::ptr::copy_nonoverlapping(src, self, 1) }
+    }
+}
+
 /// `CommandV1::flags`: the node's watchdog published the minimum-risk manoeuvre because no
 /// observation arrived within the deadline (the command answers the last observation seen).
 pub const COMMAND_WATCHDOG: u32 = 1 << 0;

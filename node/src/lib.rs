@@ -13,6 +13,10 @@
 //!   runtime's minimum-risk manoeuvre for the last observation (the cage's stale-input rule),
 //!   flagged [`COMMAND_WATCHDOG`]; it repeats each deadline until observations return.
 //! - Peers killed with SIGKILL are cleaned from the domain at start-up ([`Services::open`]).
+//! - Zero copy: `step` reads the observation where it lies in shared memory and writes the
+//!   command into a loaned sample; nothing is allocated or copied per step in the common case
+//!   ([`serve_policy`] says when an observation is copied). `examples/hil_bench.rs` measures
+//!   the round trip beside raw iceoryx2.
 
 #![warn(missing_docs)]
 
@@ -21,17 +25,19 @@ use std::time::{Duration, Instant};
 
 use egodrive_ipc::payload::COMMAND_WATCHDOG;
 use egodrive_ipc::{
-    CommandV1, Domain, Frame, Ipc, IpcError, NoiseV1, ObservationV1, PolicyHeaderV1, Role, RuntimeSettings, Services,
-    WaitMode, Wake,
+    CommandV1, Domain, Frame, Ipc, IpcError, MAX_AGENTS, NoiseV1, ObservationV1, PolicyHeaderV1, Role, RuntimeSettings,
+    Services, WaitMode, Wake,
 };
 use egodrive_runtime::{LoadError, Mode, Runtime, RuntimeConfig, Status};
+use egodrive_shared::dims::{ACTION_DIM, IMAGE_LEN};
 use egodrive_shared::weights::AlignedBytes;
-use egodrive_shared::{Command, Observation};
+use egodrive_shared::{Command, EgoState, Observation, SegmentationImage};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
 
 /// Where the node's sampling noise comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +97,8 @@ pub struct NodeStats {
     pub watchdog: u64,
     /// Policies taken.
     pub policies: u64,
+    /// Observations ignored: their agent index is [`MAX_AGENTS`] or more.
+    pub ignored: u64,
 }
 
 /// The decision function the node serves: the runtime, or a stand-in for benches.
@@ -164,13 +172,58 @@ impl NodePorts {
     }
 }
 
+/// An observation sample, borrowed from the subscriber (shared memory).
+type ObservationSample = Sample<Ipc, ObservationV1, ()>;
+
+/// One agent's buffers, allocated when the agent is first seen and reused every step.
+struct AgentSlot {
+    /// Arrival of the unanswered observation in `pending`; `None` when there is none.
+    pending_at: Option<Instant>,
+    /// An observation kept past its sample: it waits for its noise, or another sample was
+    /// queued behind it when it was received (the newest for the agent wins).
+    pending: Box<ObservationV1>,
+    /// The trainer's latest draws for this agent.
+    noise: Option<NoiseV1>,
+    /// Arrival of the last answered observation; `None` before the first.
+    last_at: Option<Instant>,
+    /// The last answered observation, for the watchdog's minimum-risk manoeuvre (while
+    /// [`NodeState::answered`] holds this agent's sample, that sample is the newer one).
+    last: Box<ObservationV1>,
+}
+
+impl AgentSlot {
+    fn new() -> Self {
+        let blank = || {
+            let image = SegmentationImage { pixels: [0; IMAGE_LEN] };
+            Box::new(ObservationV1 {
+                frame: Frame::default(),
+                observation: Observation::new(0, 0, 0, EgoState::default(), image),
+            })
+        };
+        Self { pending_at: None, pending: blank(), noise: None, last_at: None, last: blank() }
+    }
+
+    /// The trainer's draws for `obs`, if they came.
+    fn draws_for(&self, obs: &ObservationV1) -> Option<[f32; ACTION_DIM]> {
+        self.noise.filter(|z| z.frame == obs.frame).map(|z| z.noise)
+    }
+}
+
 /// Per-agent state kept across policies.
 #[derive(Default)]
 pub struct NodeState {
     reset_id: u32,
-    pending: Vec<Option<(Box<ObservationV1>, Instant)>>,
-    noise: Vec<Option<NoiseV1>>,
-    last: Vec<Option<(Box<ObservationV1>, Instant)>>,
+    /// Indexed by agent, [`MAX_AGENTS`] long once the first observation arrived.
+    agents: Vec<Option<AgentSlot>>,
+    /// Agents with a pending observation.
+    pending: usize,
+    /// The sample answered last in place, still borrowed (one of the subscriber's borrowed
+    /// samples; iceoryx2 keeps a sample valid after its publisher is gone): it is its
+    /// agent's last observation until that agent's next one is answered (then it is simply
+    /// dropped). It is copied into its slot only when another agent's sample takes its place
+    /// or the watchdog fires. So a one-agent rig never copies an observation, nor does a
+    /// many-agent one for the agent whose sample is the last of each drain.
+    answered: Option<ObservationSample>,
     last_obs_at: Option<Instant>,
     last_watchdog: Option<Instant>,
     /// Counters.
@@ -178,11 +231,85 @@ pub struct NodeState {
 }
 
 impl NodeState {
-    fn slot<T>(v: &mut Vec<Option<T>>, i: usize) -> &mut Option<T> {
-        if v.len() <= i {
-            v.resize_with(i + 1, || None);
+    /// The slot of `agent`, created on first sight (of its observation or its noise);
+    /// `None` for an agent index the domain cannot carry (≥ [`MAX_AGENTS`]).
+    fn slot(&mut self, agent: u32) -> Option<&mut AgentSlot> {
+        let i = agent as usize;
+        if i >= MAX_AGENTS {
+            return None;
         }
-        &mut v[i]
+        if self.agents.is_empty() {
+            self.agents.resize_with(MAX_AGENTS, || None);
+        }
+        Some(self.agents[i].get_or_insert_with(AgentSlot::new))
+    }
+
+    /// Whether `obs` can be answered now, and how: `None` while its noise is missing.
+    fn mode_for(&self, obs: &ObservationV1, noise: NoiseSource) -> Option<Mode> {
+        match noise {
+            NoiseSource::Deterministic => Some(Mode::Deterministic),
+            NoiseSource::Trainer => {
+                self.agents.get(obs.frame.agent as usize)?.as_ref()?.draws_for(obs).map(Mode::Sampled)
+            }
+        }
+    }
+
+    /// Keeps a copy of `obs` as its agent's pending observation (replacing an older one).
+    fn stash(&mut self, obs: &ObservationV1) {
+        let Some(slot) = self.slot(obs.frame.agent) else { return };
+        slot.pending.copy_from(obs);
+        let now = Instant::now();
+        let was_pending = slot.pending_at.replace(now).is_some();
+        self.pending += usize::from(!was_pending);
+        self.last_obs_at = Some(now);
+    }
+
+    /// How long until the watchdog is due (one deadline after both the last observation
+    /// and the last stop); `None` before the first observation (or past the clock's range).
+    fn watchdog_due_in(&self, deadline: Duration) -> Option<Duration> {
+        let last_obs = self.last_obs_at?;
+        let from = self.last_watchdog.map_or(last_obs, |w| w.max(last_obs));
+        Some(from.checked_add(deadline)?.saturating_duration_since(Instant::now()))
+    }
+
+    /// Bookkeeping after `sample`, which `arrived` then, was answered in place (its
+    /// command is sent).
+    fn answered_in_place(&mut self, sample: ObservationSample, arrived: Instant) {
+        self.last_obs_at = Some(arrived);
+        let agent = sample.payload().frame.agent;
+        if let Some(slot) = self.slot(agent) {
+            slot.last_at = Some(arrived);
+            // An older pending observation of the agent is superseded.
+            if slot.pending_at.take().is_some() {
+                self.pending -= 1;
+            }
+        }
+        if let Some(older) = self.answered.replace(sample)
+            && older.payload().frame.agent != agent
+        {
+            self.keep_last(&older);
+        }
+    }
+
+    /// Copies the borrowed last answered sample into its slot and lets the sample go.
+    fn release_answered(&mut self) {
+        if let Some(sample) = self.answered.take() {
+            self.keep_last(&sample);
+        }
+    }
+
+    fn keep_last(&mut self, sample: &ObservationSample) {
+        if let Some(slot) = self.slot(sample.payload().frame.agent) {
+            slot.last.copy_from(sample.payload());
+        }
+    }
+
+    /// Drops every pending observation (a reset began).
+    fn clear_pending(&mut self) {
+        for slot in self.agents.iter_mut().flatten() {
+            slot.pending_at = None;
+        }
+        self.pending = 0;
     }
 }
 
@@ -194,7 +321,22 @@ pub enum Exit {
     NewPolicy(PolicyHeaderV1, Vec<u8>),
 }
 
+/// In busy-poll mode the idle work (the watchdog's clock, the policy service) runs once per
+/// this many empty polls, not on every one (they are well under a µs apart; the deadline is
+/// ms).
+const IDLE_POLLS: u32 = 64;
+
 /// Serves with `stepper` (the policy `policy_seq`) until new weights arrive or `stop` is set.
+///
+/// The hot path allocates nothing and copies no observation: the newest observation of a
+/// drain is stepped where it lies, in the subscriber's shared-memory sample, and the command
+/// is written in place into a loaned sample and sent. An observation is copied (into
+/// buffers allocated once per agent) only when it cannot be answered at once: another sample
+/// is queued behind it (so under overload only each agent's newest is answered), or its
+/// noise has not come yet; and the watchdog's copy of the last observation is taken only
+/// when another agent's observation is answered after it, or the watchdog fires. The
+/// policy service is read before every step that follows new input, so a policy published
+/// before an observation (or before its noise) acts on it.
 pub fn serve_policy<S: Stepper>(
     ports: &NodePorts,
     stepper: &mut S,
@@ -209,100 +351,199 @@ pub fn serve_policy<S: Stepper>(
         .map_err(iox("waitset"))?;
     let guard = waitset.attach_deadline(&ports.listener, opts.deadline).map_err(iox("waitset deadline"))?;
     let blocking = opts.wait == WaitMode::Blocking;
-    let mut cmd = Command::default();
+    let trainer = opts.noise == NoiseSource::Trainer;
+    let mut idle_polls = 0u32;
     while !stop.load(Ordering::Relaxed) {
-        // Weights change between steps only.
-        if let Some(s) = ports.policy.receive().map_err(iox("policy receive"))? {
-            return Ok(Exit::NewPolicy(*s.user_header(), s.payload().to_vec()));
-        }
-        while let Some(s) = ports.observations.receive().map_err(iox("observation receive"))? {
-            let o: &ObservationV1 = s.payload();
-            if o.frame.reset_id != state.reset_id {
-                state.reset_id = o.frame.reset_id;
-                state.pending.iter_mut().for_each(|p| *p = None);
+        // Noise first, so an observation whose draws are here already is answered in place.
+        if trainer {
+            while let Some(s) = ports.noise.receive().map_err(iox("noise receive"))? {
+                let z: &NoiseV1 = s.payload();
+                if let Some(slot) = state.slot(z.frame.agent) {
+                    slot.noise = Some(*z);
+                }
             }
-            let now = Instant::now();
-            *NodeState::slot(&mut state.pending, o.frame.agent as usize) = Some((Box::new(o.clone()), now));
-            state.last_obs_at = Some(now);
-        }
-        while let Some(s) = ports.noise.receive().map_err(iox("noise receive"))? {
-            let z: NoiseV1 = *s.payload();
-            *NodeState::slot(&mut state.noise, z.frame.agent as usize) = Some(z);
         }
         let mut acted = false;
-        let mut waiting = false;
-        for i in 0..state.pending.len() {
-            let Some((o, at)) = &state.pending[i] else { continue };
-            let (mode, now_ns) = match opts.noise {
-                NoiseSource::Deterministic => {
-                    (Mode::Deterministic, o.observation.header.timestamp_ns + at.elapsed().as_nanos() as u64)
-                }
-                NoiseSource::Trainer => match state.noise.get(i).copied().flatten() {
-                    Some(z) if z.frame == o.frame => (Mode::Sampled(z.noise), o.observation.header.timestamp_ns),
-                    _ => {
-                        waiting = true;
-                        continue;
+        let mut policy_checked = false;
+        // One sample of look-ahead: a sample with another queued behind it is stashed, the
+        // last one of the drain is answered where it lies.
+        let mut current: Option<ObservationSample> = None;
+        loop {
+            let next = ports.observations.receive().map_err(iox("observation receive"))?;
+            if let Some(s) = current.take() {
+                match next.is_none().then(|| state.mode_for(s.payload(), opts.noise)).flatten() {
+                    None => state.stash(s.payload()),
+                    Some(mode) => {
+                        if !policy_checked {
+                            policy_checked = true;
+                            if let Some(exit) = new_policy(ports)? {
+                                state.stash(s.payload());
+                                return Ok(exit);
+                            }
+                        }
+                        let o = s.payload();
+                        // Its age since arrival is the fraction of a µs since `receive`: zero.
+                        let arrived = Instant::now();
+                        answer(&ports.commands, stepper, o, mode, o.observation.header.timestamp_ns, policy_seq, 0)?;
+                        state.stats.commands += 1;
+                        acted = true;
+                        state.answered_in_place(s, arrived);
                     }
-                },
-            };
-            stepper.step(&o.observation, mode, now_ns, &mut cmd);
-            publish(&ports.commands, o.frame, policy_seq, 0, &cmd)?;
-            state.stats.commands += 1;
-            acted = true;
-            let done = state.pending[i].take();
-            *NodeState::slot(&mut state.last, i) = done;
-        }
-        if acted && blocking {
-            let _ = ports.wake_sim.notify();
-            let _ = ports.wake_trainer.notify();
-        }
-        // Watchdog: no observation within the deadline and nothing left to answer.
-        let starved = state.last_obs_at.is_some_and(|t| t.elapsed() >= opts.deadline);
-        let due = state.last_watchdog.is_none_or(|t| t.elapsed() >= opts.deadline);
-        if starved && due && !waiting && !acted {
-            let margin = stepper.max_age_ns().saturating_add(1);
-            for (o, at) in state.last.iter().flatten() {
-                let now_ns = o.observation.header.timestamp_ns.saturating_add(margin + at.elapsed().as_nanos() as u64);
-                stepper.step(&o.observation, Mode::Deterministic, now_ns, &mut cmd);
-                publish(&ports.commands, o.frame, policy_seq, COMMAND_WATCHDOG, &cmd)?;
-                state.stats.watchdog += 1;
+                }
             }
-            log::debug!("watchdog: no observation for {:?}, minimum-risk manoeuvre published", opts.deadline);
-            state.last_watchdog = Some(Instant::now());
+            let Some(s) = next else { break };
+            let frame = s.payload().frame;
+            if frame.agent as usize >= MAX_AGENTS {
+                state.stats.ignored += 1;
+                continue;
+            }
+            if frame.reset_id != state.reset_id {
+                state.reset_id = frame.reset_id;
+                state.clear_pending();
+            }
+            current = Some(s);
+        }
+        // Observations kept for their noise, or stashed behind another sample.
+        let mut waiting = false;
+        if state.pending > 0 {
+            for i in 0..state.agents.len() {
+                let Some(slot) = state.agents[i].as_mut() else { continue };
+                let Some(at) = slot.pending_at else { continue };
+                let (mode, now_ns) = match opts.noise {
+                    NoiseSource::Deterministic => (
+                        Mode::Deterministic,
+                        slot.pending.observation.header.timestamp_ns + at.elapsed().as_nanos() as u64,
+                    ),
+                    NoiseSource::Trainer => match slot.draws_for(&slot.pending) {
+                        Some(z) => (Mode::Sampled(z), slot.pending.observation.header.timestamp_ns),
+                        None => {
+                            waiting = true;
+                            continue;
+                        }
+                    },
+                };
+                if !policy_checked {
+                    policy_checked = true;
+                    if let Some(exit) = new_policy(ports)? {
+                        return Ok(exit);
+                    }
+                }
+                answer(&ports.commands, stepper, &slot.pending, mode, now_ns, policy_seq, 0)?;
+                state.stats.commands += 1;
+                acted = true;
+                // The answered observation becomes the agent's last (a swap, no copy); a
+                // borrowed sample of the agent is older.
+                core::mem::swap(&mut slot.pending, &mut slot.last);
+                slot.last_at = slot.pending_at.take();
+                state.pending -= 1;
+                if state.answered.as_ref().is_some_and(|s| s.payload().frame.agent as usize == i) {
+                    state.answered = None;
+                }
+            }
+        }
+        if acted {
             if blocking {
                 let _ = ports.wake_sim.notify();
+                let _ = ports.wake_trainer.notify();
+            }
+            idle_polls = 0;
+            continue;
+        }
+        // Idle: take weights that came while nothing was to be answered, and run the
+        // watchdog (in busy-poll mode once per `IDLE_POLLS` polls).
+        idle_polls = idle_polls.wrapping_add(1);
+        if blocking || idle_polls.is_multiple_of(IDLE_POLLS) {
+            if let Some(exit) = new_policy(ports)? {
+                return Ok(exit);
+            }
+            if !waiting {
+                watchdog(ports, stepper, policy_seq, state, opts)?;
             }
         }
-        if !acted {
-            if blocking {
-                waitset
-                    .wait_and_process_once_with_timeout(
-                        |id| {
-                            if id.has_event_from(&guard) {
-                                let _ = ports.listener.try_wait(|_| {});
-                            }
-                            CallbackProgression::Stop
-                        },
-                        opts.deadline,
-                    )
-                    .map_err(iox("waitset wait"))?;
-            } else {
-                core::hint::spin_loop();
-            }
+        if blocking {
+            // Until the watchdog is due (at least 1 ms: a wake-up a little early then waits
+            // the rest instead of a whole deadline), or a deadline while noise is awaited.
+            let timeout = match state.watchdog_due_in(opts.deadline) {
+                Some(due) if !waiting => due.max(Duration::from_millis(1)),
+                _ => opts.deadline,
+            };
+            waitset
+                .wait_and_process_once_with_timeout(
+                    |id| {
+                        if id.has_event_from(&guard) {
+                            let _ = ports.listener.try_wait(|_| {});
+                        }
+                        CallbackProgression::Stop
+                    },
+                    timeout,
+                )
+                .map_err(iox("waitset wait"))?;
+        } else {
+            core::hint::spin_loop();
         }
     }
+    state.release_answered();
     Ok(Exit::Stopped)
 }
 
-fn publish(
-    publisher: &Publisher<Ipc, CommandV1, ()>,
-    frame: Frame,
+/// The next policy message, if one came.
+fn new_policy(ports: &NodePorts) -> Result<Option<Exit>, NodeError> {
+    Ok(ports
+        .policy
+        .receive()
+        .map_err(iox("policy receive"))?
+        .map(|s| Exit::NewPolicy(*s.user_header(), s.payload().to_vec())))
+}
+
+/// Watchdog: no observation within the deadline, none waiting for its noise, and the last
+/// stop one deadline ago or more: the minimum-risk manoeuvre for every agent seen.
+fn watchdog<S: Stepper>(
+    ports: &NodePorts,
+    stepper: &mut S,
+    policy_seq: u64,
+    state: &mut NodeState,
+    opts: &NodeOptions,
+) -> Result<(), NodeError> {
+    let starved = state.last_obs_at.is_some_and(|t| t.elapsed() >= opts.deadline);
+    let due = state.last_watchdog.is_none_or(|t| t.elapsed() >= opts.deadline);
+    if !(starved && due) {
+        return Ok(());
+    }
+    state.release_answered();
+    let margin = stepper.max_age_ns().saturating_add(1);
+    for slot in state.agents.iter().flatten() {
+        let Some(at) = slot.last_at else { continue };
+        let now_ns = slot.last.observation.header.timestamp_ns.saturating_add(margin + at.elapsed().as_nanos() as u64);
+        answer(&ports.commands, stepper, &slot.last, Mode::Deterministic, now_ns, policy_seq, COMMAND_WATCHDOG)?;
+        state.stats.watchdog += 1;
+    }
+    log::debug!("watchdog: no observation for {:?}, minimum-risk manoeuvre published", opts.deadline);
+    state.last_watchdog = Some(Instant::now());
+    if opts.wait == WaitMode::Blocking {
+        let _ = ports.wake_sim.notify();
+    }
+    Ok(())
+}
+
+/// Steps `obs` into a loaned command sample, in place in shared memory, and sends it.
+fn answer<S: Stepper>(
+    commands: &Publisher<Ipc, CommandV1, ()>,
+    stepper: &mut S,
+    obs: &ObservationV1,
+    mode: Mode,
+    now_ns: u64,
     policy_seq: u64,
     flags: u32,
-    cmd: &Command,
 ) -> Result<(), NodeError> {
-    let sample = publisher.loan_uninit().map_err(iox("command loan"))?;
-    let sample = sample.write_payload(CommandV1 { frame, policy_seq, flags, reserved: 0, command: *cmd });
+    let sample = commands.loan_uninit().map_err(iox("command loan"))?;
+    let mut sample = sample.write_payload(CommandV1 {
+        frame: obs.frame,
+        policy_seq,
+        flags,
+        reserved: 0,
+        command: Command::default(),
+    });
+    stepper.step(&obs.observation, mode, now_ns, &mut sample.payload_mut().command);
     sample.send().map_err(iox("command send"))?;
     Ok(())
 }
