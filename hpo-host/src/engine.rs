@@ -94,6 +94,12 @@ pub struct OptimizerSettings {
     pub output_transform: OutputTransform,
     /// Standard-deviation factor of the exploring LogEI in the `portfolio` transform (default 2).
     pub explore_sd_scale: f64,
+    /// Margin of the central box `[m, 1 − m]^d` (unit cube) that the `portfolio`'s exploring
+    /// points search, all but one of each batch (default 0.25; 0 = the whole cube). The
+    /// posterior variance is largest on the cube's faces and corners, where a point has the
+    /// fewest neighbours, so a global criterion over the whole cube spends its budget there
+    /// (boundary over-exploration); the exploiting point always searches the whole cube.
+    pub explore_margin: f64,
     /// GP fit settings.
     pub gp: GpSettings,
     /// Acquisition maximiser settings.
@@ -106,6 +112,7 @@ impl Default for OptimizerSettings {
             strategy: BatchStrategy::KrigingBeliever,
             output_transform: OutputTransform::Portfolio,
             explore_sd_scale: 2.0,
+            explore_margin: 0.25,
             gp: GpSettings::default(),
             maximizer: MaximizerSettings::default(),
         }
@@ -136,6 +143,12 @@ pub enum OptimizerSettingsError {
         /// The value.
         value: f64,
     },
+    /// The central-box margin is outside `[0, 0.5)`.
+    #[error("explore_margin must be in [0, 0.5), got {value}")]
+    BadMargin {
+        /// The value.
+        value: f64,
+    },
     /// qEI with fewer than 16 samples.
     #[error("strategy monte-carlo-qei needs at least 16 samples, got {samples}")]
     TooFewSamples {
@@ -153,6 +166,8 @@ pub struct OptimizerConfig {
     pub output_transform: OutputTransform,
     /// Standard-deviation factor of the exploring LogEI (portfolio only).
     pub explore_sd_scale: f64,
+    /// Central-box margin of the exploring points (portfolio only).
+    pub explore_margin: f64,
     /// GP fit settings.
     pub gp: GpConfig,
     /// Maximiser settings.
@@ -181,10 +196,14 @@ impl OptimizerSettings {
         if !(self.explore_sd_scale >= 1.0 && self.explore_sd_scale.is_finite()) {
             return Err(OptimizerSettingsError::BadSdScale { value: self.explore_sd_scale });
         }
+        if !(0.0..0.5).contains(&self.explore_margin) {
+            return Err(OptimizerSettingsError::BadMargin { value: self.explore_margin });
+        }
         Ok(OptimizerConfig {
             strategy: self.strategy,
             output_transform: self.output_transform,
             explore_sd_scale: self.explore_sd_scale,
+            explore_margin: self.explore_margin,
             gp,
             maximizer: m,
         })
@@ -401,7 +420,16 @@ impl Optimizer {
         let mut points = Vec::with_capacity(q);
         let mut pending_all: Vec<Vec<f64>> = pending.to_vec();
         let explore = self.config.explore_sd_scale;
-        for (g, n, sd_scale) in [(Some(&gp), q_main, 1.0), (rank_gp.as_ref(), q_rank, explore)] {
+        // Exploring points in the central box, all but one of a batch's; a lone one every
+        // other ask, so the faces and corners are still reached (see `explore_margin`).
+        let central = match q_rank {
+            0 => 0,
+            1 => usize::from((self.values.len() / 2).is_multiple_of(2)),
+            n => n - 1,
+        };
+        for (g, n, sd_scale, central_points) in
+            [(Some(&gp), q_main, 1.0, 0), (rank_gp.as_ref(), q_rank, explore, central)]
+        {
             let Some(g) = g else { continue };
             if n == 0 {
                 continue;
@@ -415,6 +443,8 @@ impl Optimizer {
                 value_points: &self.points,
                 pending: &pending_all,
                 sd_scale,
+                central_points,
+                central_margin: self.config.explore_margin,
             };
             let chosen = proposal::propose_batch(&ctx, n, &self.config.strategy, &self.config.maximizer, &mut rng)?;
             pending_all.extend(chosen.iter().cloned());
@@ -506,6 +536,23 @@ mod tests {
             opt.tell(prop.points[0].clone(), f(&values)).expect("in the cube");
         }
         assert!(matches!(opt.ask(1, &[], 99), Err(AskError::Propose(ProposeError::NoDistinctPoint { .. }))));
+    }
+
+    #[test]
+    fn exploring_points_but_one_search_the_central_box() {
+        let mut opt = branin_engine(BatchStrategy::KrigingBeliever);
+        let margin = opt.config.explore_margin;
+        assert_eq!(margin, 0.25, "the documented default");
+        for seed in 0..4 {
+            let p = opt.ask(4, &[], seed).expect("proposes");
+            // Point 0 exploits (whole cube); points 1 and 2 explore the central box; point 3
+            // explores the whole cube.
+            for x in &p.points[1..3] {
+                assert!(x.iter().all(|&c| (margin..=1.0 - margin).contains(&c)), "seed {seed}: {x:?} outside the box");
+            }
+        }
+        let bad = OptimizerSettings { explore_margin: 0.5, ..OptimizerSettings::default() }.check();
+        assert_eq!(bad, Err(OptimizerSettingsError::BadMargin { value: 0.5 }));
     }
 
     #[test]

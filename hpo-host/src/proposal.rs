@@ -119,15 +119,31 @@ pub fn maximize<A: Acquisition, R: Rng + ?Sized>(
     settings: &MaximizerSettings,
     rng: &mut R,
 ) -> Result<Vec<f64>, ProposeError> {
+    maximize_in(acq, space, incumbents, known, settings, 0.0, rng)
+}
+
+/// [`maximize`] inside the central box `[margin, 1 − margin]^d` (`margin < 0.5`).
+pub fn maximize_in<A: Acquisition, R: Rng + ?Sized>(
+    acq: &A,
+    space: &SearchSpace,
+    incumbents: &[Vec<f64>],
+    known: &[Vec<f64>],
+    settings: &MaximizerSettings,
+    margin: f64,
+    rng: &mut R,
+) -> Result<Vec<f64>, ProposeError> {
     let d = space.dim();
-    let mut cands: Vec<Vec<f64>> =
-        (0..settings.random_candidates).map(|_| (0..d).map(|_| rng.random()).collect()).collect();
+    let (lo_c, hi_c) = (margin, 1.0 - margin);
+    let mut cands: Vec<Vec<f64>> = (0..settings.random_candidates)
+        .map(|_| (0..d).map(|_| lo_c + (hi_c - lo_c) * rng.random::<f64>()).collect())
+        .collect();
     for inc in incumbents.iter().take(settings.incumbents) {
         for k in 0..settings.local_candidates {
             // Scales from 0.1 down to 0.001 of the cube, so both basins and the optimum's
             // neighbourhood are sampled.
             let sd = 0.1 * 0.01f64.powf(k as f64 / settings.local_candidates.max(1) as f64);
-            cands.push(inc.iter().map(|&c| (c + sd * rng.sample::<f64, _>(StandardNormal)).clamp(0.0, 1.0)).collect());
+            cands
+                .push(inc.iter().map(|&c| (c + sd * rng.sample::<f64, _>(StandardNormal)).clamp(lo_c, hi_c)).collect());
         }
     }
     let cands: Vec<Vec<f64>> = cands.into_iter().map(|c| space.snap(&c)).collect();
@@ -154,8 +170,8 @@ pub fn maximize<A: Acquisition, R: Rng + ?Sized>(
             }
         }
     }
-    let lo = vec![0.0; d];
-    let hi = vec![1.0; d];
+    let lo = vec![lo_c; d];
+    let hi = vec![hi_c; d];
     let mut refined: Vec<(f64, Vec<f64>)> = Vec::new();
     for &s in &starts {
         let x0 = &cands[s];
@@ -229,6 +245,11 @@ pub struct BatchContext<'a> {
     pub pending: &'a [Vec<f64>],
     /// Factor on the posterior standard deviation in LogEI (1 = LogEI; larger = more global).
     pub sd_scale: f64,
+    /// The first this many points of the batch are searched inside the central box
+    /// `[central_margin, 1 − central_margin]^d` (exploring points; 0 = none).
+    pub central_points: usize,
+    /// Margin of that central box.
+    pub central_margin: f64,
 }
 
 /// Proposes `q` new points with `strategy`, treating `pending` as already chosen.
@@ -262,12 +283,14 @@ pub fn propose_batch<R: Rng + ?Sized>(
                 gp = gp.condition(p, v)?;
             }
             for k in 0..q {
-                let x = maximize(
+                let margin = if k < ctx.central_points { ctx.central_margin } else { 0.0 };
+                let x = maximize_in(
                     &LogEi::new(&gp, best).with_sd_scale(ctx.sd_scale),
                     ctx.space,
                     &incumbents,
                     &known,
                     settings,
+                    margin,
                     rng,
                 )?;
                 if k + 1 < q {
@@ -279,21 +302,23 @@ pub fn propose_batch<R: Rng + ?Sized>(
             }
         }
         BatchStrategy::MonteCarloQei { samples } => {
-            for _ in 0..q {
+            for k in 0..q {
+                let margin = if k < ctx.central_points { ctx.central_margin } else { 0.0 };
                 let fixed: Vec<Vec<f64>> = ctx.pending.iter().chain(&chosen).cloned().collect();
                 let x = if fixed.is_empty() {
                     // qEI of one point is EI: use the analytic criterion and its gradient.
-                    maximize(
+                    maximize_in(
                         &LogEi::new(ctx.gp, best).with_sd_scale(ctx.sd_scale),
                         ctx.space,
                         &incumbents,
                         &known,
                         settings,
+                        margin,
                         rng,
                     )?
                 } else {
                     let acq = MonteCarloQei::new(ctx.gp, best, fixed, *samples, rng);
-                    maximize(&acq, ctx.space, &incumbents, &known, settings, rng)?
+                    maximize_in(&acq, ctx.space, &incumbents, &known, settings, margin, rng)?
                 };
                 known.push(x.clone());
                 chosen.push(x);

@@ -118,6 +118,11 @@ fn a_sigkilled_study_resumes_without_losing_or_repeating_trials() {
     assert_eq!(after.iter().filter(|t| t.phase == egodrive_hpo::storage::Phase::Initial).count(), 8);
     // Every trial's child reported the curve it computed.
     assert!(after.iter().all(|t| t.curve.len() == 1 && t.curve[0] == t.value.expect("complete")));
+    // The finished study wrote its report next to its file, covering every trial.
+    let trials_csv =
+        std::fs::read_to_string(dir.path().join("killed-report").join("trials.csv")).expect("report written");
+    assert_eq!(trials_csv.lines().count(), 1 + 14, "{trials_csv}");
+    assert!(dir.path().join("killed-report").join("report.html").is_file());
 }
 
 /// A command objective that crashes on one trial and prints NaN on another: both are recorded

@@ -314,6 +314,15 @@ impl World {
             } else {
                 agent.controller.reject(RejectReason::WrongObservation, i as u32)
             };
+            if !cmd.safety.flags.is_empty() {
+                log::trace!(
+                    "agent {i}: cage {:?}, stop in {:.1} m, at {:.1} m/s, accepted {}",
+                    cmd.safety.flags,
+                    cmd.safety.stop_distance,
+                    agent.vehicle.speed,
+                    verdict.is_accepted()
+                );
+            }
             let pose = agent.vehicle.pose;
             agent.last_offer = Some((cmd.trajectory.points.map(|p| pose.to_world(p.x, p.y)), verdict.is_accepted()));
             verdicts.push(verdict);

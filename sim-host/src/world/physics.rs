@@ -90,6 +90,14 @@ fn detect_contacts(world: &World, reports: &mut [MotionReport], hit: &mut Vec<us
         }
         for (k, ob) in world.obstacles.iter().enumerate() {
             if ob.active && body.overlaps(&ob.solid(&world.track)) {
+                log::debug!(
+                    "agent {i} hit a {:?} (moving at {:.1} m/s) {:.1} m ahead, {:.1} m to the side, at {:.1} m/s",
+                    ob.kind,
+                    ob.current_speed,
+                    world.track.delta_s(agent.frenet.s, ob.at.s),
+                    ob.at.d - agent.frenet.d,
+                    agent.vehicle.speed
+                );
                 reports[i].collided = true;
                 if !hit.contains(&k) {
                     hit.push(k);
@@ -98,6 +106,15 @@ fn detect_contacts(world: &World, reports: &mut [MotionReport], hit: &mut Vec<us
         }
         for (j, other) in bodies.iter().enumerate() {
             if j != i && body.overlaps(other) {
+                if let Some(o) = world.agents.get(j) {
+                    log::debug!(
+                        "agent {i} hit agent {j} {:.1} m ahead, {:.1} m to the side, at {:.1} vs {:.1} m/s",
+                        world.track.delta_s(agent.frenet.s, o.frenet.s),
+                        o.frenet.d - agent.frenet.d,
+                        agent.vehicle.speed,
+                        o.vehicle.speed
+                    );
+                }
                 reports[i].collided = true;
             }
         }

@@ -11,7 +11,7 @@ use egodrive_hpo::storage::{self, SqliteStore, StorageUrl, StudyStore};
 use egodrive_hpo::study::{self, Preset, StudySpec};
 use egodrive_hpo::synthetic::{SyntheticFunction, SyntheticObjective};
 use std::io::{Read, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -111,6 +111,13 @@ struct StudyArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Where a finished SQLite study writes its report (as `egodrive-hpo report`; default
+    /// `<name>-report` next to the study's file).
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Do not write the report when the study finishes.
+    #[arg(long, conflicts_with = "report")]
+    no_report: bool,
 }
 
 #[derive(Args)]
@@ -219,6 +226,10 @@ struct OptimizerArgs {
     /// Count runs below this (default: −3.2 for hartmann6, 0.4 for branin).
     #[arg(long)]
     threshold: Option<f64>,
+    /// Optimiser settings as a study's `[optimizer]` table (TOML; --strategy and
+    /// --mc-samples are then ignored).
+    #[arg(long)]
+    optimizer: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -241,6 +252,9 @@ struct TimingArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Optimiser settings as a study's `[optimizer]` table (TOML; --strategy is then ignored).
+    #[arg(long)]
+    optimizer: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -319,6 +333,14 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
         last.failed,
         path.display()
     );
+    if !a.no_report {
+        let out = a.report.unwrap_or_else(|| path.with_file_name(format!("{}-report", plan.name)));
+        let options = egodrive_hpo::report::ReportOptions { top_k: 10, gp_ablation: true, base_dir: None };
+        let report = egodrive_hpo::report::Report::from_store(&store, &options)
+            .with_context(|| format!("analysing {}", path.display()))?;
+        let files = report.write(&out)?;
+        println!("report: {} ({} files)", out.join("report.html").display(), files.len());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -385,12 +407,23 @@ fn report(a: ReportArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn optimizer_config(strategy: StrategyArg, samples: usize) -> Result<egodrive_hpo::engine::OptimizerConfig> {
-    Ok(OptimizerSettings { strategy: strategy.to_strategy(samples), ..OptimizerSettings::default() }.check()?)
+fn optimizer_config(
+    strategy: StrategyArg,
+    samples: usize,
+    file: Option<&Path>,
+) -> Result<egodrive_hpo::engine::OptimizerConfig> {
+    let settings = match file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            toml::from_str::<OptimizerSettings>(&text).with_context(|| format!("parsing {}", path.display()))?
+        }
+        None => OptimizerSettings { strategy: strategy.to_strategy(samples), ..OptimizerSettings::default() },
+    };
+    Ok(settings.check()?)
 }
 
 fn bench_optimizer(a: OptimizerArgs) -> Result<ExitCode> {
-    let config = optimizer_config(a.strategy, a.mc_samples)?;
+    let config = optimizer_config(a.strategy, a.mc_samples, a.optimizer.as_deref())?;
     let (obj, space) = match &a.command {
         Some(cmd) => {
             let path = a.space.as_ref().context("--command needs --space FILE")?;
@@ -428,7 +461,7 @@ fn bench_optimizer(a: OptimizerArgs) -> Result<ExitCode> {
 }
 
 fn bench_timing(a: TimingArgs) -> Result<ExitCode> {
-    let config = optimizer_config(a.strategy, 512)?;
+    let config = optimizer_config(a.strategy, 512, a.optimizer.as_deref())?;
     let report = bench::run_timing(a.function, &config, a.fit_points, a.propose_points, a.q, a.seed)?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
