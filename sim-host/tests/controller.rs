@@ -115,3 +115,50 @@ fn a_command_for_another_observation_is_rejected_as_such() {
     let cmd = answer(&env.observations()[0], cruise());
     assert_eq!(cmd.header.sequence, env.observations()[0].header.sequence);
 }
+
+/// A braking ramp replanned every decision from the delivered state — what the safety cage
+/// sends when it must stop — is delivered by the car despite its actuator lag: the
+/// controller feeds the plan's acceleration forward one lag ahead. (Fed forward at the
+/// current time, every replanned ramp restarted from the lagging delivered deceleration and
+/// the car lost under half the speed the ramp plans.)
+#[test]
+fn a_replanned_braking_ramp_is_delivered_through_the_actuator_lag() {
+    use egodrive_runtime::SafetyCage;
+    use egodrive_shared::{CameraModel, EgoState, SafetyLimits};
+    let limits = ControllerLimits::default();
+    let cage = SafetyCage {
+        limits: limits.safety_limits_within(SafetyLimits::default()),
+        camera: CameraModel::default(),
+        trajectory: TrajectoryConfig::default(),
+    };
+    let (params, gains) = (VehicleParams::default(), TrackingGains::default());
+    let mut sut = Controller::new();
+    let v0 = 10.0;
+    let mut car = VehicleState::at(Pose::default(), v0);
+    // What one plan, followed without replanning, loses in 1.5 s.
+    let first = cage.minimum_risk(&EgoState { speed: v0, ..EgoState::default() });
+    let planned_loss = v0 - WorldPlanSpeed::at(&first, 1.5);
+    for _ in 0..15 {
+        let plan = cage.minimum_risk(&EgoState { speed: car.speed, accel: car.accel, ..EgoState::default() });
+        assert!(sut.offer(&plan, &car, &limits, 0).is_accepted());
+        for _ in 0..10 {
+            let act = sut.actuate(&car, &params, &gains, 0.01);
+            car.step(&params, &act, 0.01);
+        }
+    }
+    let loss = v0 - car.speed;
+    println!("lost {loss:.2} m/s of the {planned_loss:.2} m/s the ramp plans");
+    assert!(loss >= 0.8 * planned_loss, "lost {loss:.2} m/s of the {planned_loss:.2} m/s the ramp plans");
+}
+
+/// Planned speed at a time, read off a trajectory's points (linear between them).
+struct WorldPlanSpeed;
+
+impl WorldPlanSpeed {
+    fn at(t: &Trajectory, time: f32) -> f32 {
+        let p = &t.points;
+        let i = p.iter().rposition(|q| q.time <= time).unwrap_or(0).min(p.len() - 2);
+        let u = ((time - p[i].time) / (p[i + 1].time - p[i].time)).clamp(0.0, 1.0);
+        p[i].speed + u * (p[i + 1].speed - p[i].speed)
+    }
+}

@@ -140,7 +140,12 @@ impl Tracker {
         let t = self.age + dt;
         self.age = t;
         let demand = match plan.reference(t) {
-            Some((v_ref, a_ref)) => {
+            Some((v_ref, a_now)) => {
+                // Feed-forward the plan's acceleration one actuator lag ahead: through the
+                // first-order lag the car then delivers about the plan's acceleration now,
+                // instead of trailing it by the lag (which made every replanned braking ramp
+                // start again from a weaker deceleration).
+                let a_ref = plan.reference(t + params.accel_lag).map_or(a_now, |(_, a)| a);
                 let error = v_ref - v.speed;
                 // Anti-windup: at standstill the brakes hold the car, so a negative integral
                 // (left over from braking) must not keep them on once the plan moves off.
