@@ -254,15 +254,21 @@ fn a_killed_workers_trial_is_reclaimed_after_its_lease_and_finished_by_another()
         })
         .collect();
     let s = store(&pg, "reclaim");
-    // The victim: a worker that is not the coordinator, while it runs a trial.
+    // The victim: a worker that is not the coordinator, while its trial's objective runs (a
+    // claimed trial whose child has not started yet would not show the child dying with it).
     let mut victim: Option<(usize, u64)> = None;
     wait_for("a non-coordinator worker running a trial", || {
         let Some(coord) = s.coordinator().expect("reads") else { return false };
         let trials = s.trials().expect("reads");
+        let started = evaluations(dir.path());
         victim = workers.iter().enumerate().filter(|(_, (id, _))| *id != coord.worker_id).find_map(|(i, (id, _))| {
             trials
                 .iter()
-                .find(|t| t.state == TrialState::Running && t.worker.as_deref() == Some(id.as_str()))
+                .find(|t| {
+                    t.state == TrialState::Running
+                        && t.worker.as_deref() == Some(id.as_str())
+                        && started.get(&t.number) == Some(&1)
+                })
                 .map(|t| (i, t.number))
         });
         victim.is_some()
