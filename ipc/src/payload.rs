@@ -111,7 +111,7 @@ pub struct NoiseV1 {
 }
 zero_copy!(NoiseV1, "egodrive::NoiseV1");
 
-/// `StepResultV1::flags`: collision or off-road; bootstrap with 0.
+/// `StepResultV1::flags`: collision, off-road or stall; bootstrap with 0.
 pub const STEP_TERMINATED: u32 = 1 << 0;
 /// `StepResultV1::flags`: the step limit; bootstrap with V(final observation).
 pub const STEP_TRUNCATED: u32 = 1 << 1;
@@ -124,6 +124,8 @@ pub const STEP_OFF_ROAD: u32 = 1 << 3;
 pub const STEP_MISSED: u32 = 1 << 4;
 /// `StepResultV1::flags`: `final_observation` holds the ended episode's last observation.
 pub const STEP_HAS_FINAL: u32 = 1 << 5;
+/// `StepResultV1::flags`: the car stood still too long (terminal).
+pub const STEP_STALLED: u32 = 1 << 6;
 
 /// What one step meant for one agent (sim → trainer): every field of the simulator's
 /// `AgentStep`, as plain data (`egodrive_sim::ipc` converts both ways).

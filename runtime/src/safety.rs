@@ -7,8 +7,9 @@
 //!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
 //! 4. corridor — the path must stay on drivable pixels within stopping distance;
-//! 5. obstacles — obstacle pixels across the front bumper along the path, within stopping
-//!    distance or the TTC threshold, make the cage brake to stop before them;
+//! 5. obstacles — obstacle pixels across the front bumper along the path (the bumper line
+//!    swept pixel by pixel, so a bicycle one pixel wide counts), within stopping distance or
+//!    the TTC threshold, make the cage brake to stop before them;
 //! 6. minimum-risk manoeuvre — a controlled stop along the current arc, when the input is
 //!    stale or invalid, the action is not finite, or no repair satisfies the limits.
 //!
@@ -35,6 +36,12 @@ const MAX_PLAUSIBLE_ACCEL: f32 = 50.0;
 const MAX_PLAUSIBLE_YAW_RATE: f32 = 10.0;
 /// Largest plausible |steering angle|, rad.
 const MAX_PLAUSIBLE_STEERING: f32 = 2.0;
+/// Most ground points sampled across the bumper line of one path point.
+const MAX_SWEEP_SAMPLES: usize = 32;
+/// Lateral margin of the bumper sweep beyond the car's half width, m: a pixel shows what its
+/// centre ray meets, so an obstacle overlapping the car's side by a sliver may be labelled
+/// only on pixels just beyond it.
+const SWEEP_MARGIN: f32 = 0.2;
 /// Tolerance of the limit checks for float rounding.
 const SLACK: f32 = 1e-3;
 
@@ -235,11 +242,7 @@ impl SafetyCage {
             // Obstacles: across the front bumper, plus the stop margin, where the car will be
             // at this point; a hit means the car must stop before this point.
             let ahead = l.front_overhang + l.stop_margin;
-            let (bx, by) = (p.x + c * ahead, p.y + s * ahead);
-            let hit_obstacle = [0.0f32, l.half_width, -l.half_width]
-                .iter()
-                .any(|off| self.majority(image, bx - s * off, by + c * off, Class::is_obstacle));
-            if hit_obstacle {
+            if self.obstacle_across(image, p.x + c * ahead, p.y + s * ahead, (c, s)) {
                 if p.arc_length <= reach.max(ttc_reach) {
                     best = Some((p.arc_length, SafetyRule::Obstacle));
                 }
@@ -257,6 +260,51 @@ impl SafetyCage {
             }
         }
         best
+    }
+
+    /// Whether an obstacle shows anywhere across the car's width on the ground line through
+    /// (x, y) perpendicular to `heading` (its cosine and sine): the line's projection is swept
+    /// pixel by pixel, so an obstacle one or two pixels wide — a bicycle or a cone 15–25 m
+    /// away, which a 3×3 majority vote misses until it is too close to stop for — is seen.
+    fn obstacle_across(&self, image: &SegmentationImage, x: f32, y: f32, heading: (f32, f32)) -> bool {
+        let (c, s) = heading;
+        let w = self.limits.half_width + SWEEP_MARGIN;
+        let (lx, ly, rx, ry) = (x - s * w, y + c * w, x + s * w, y - c * w);
+        // About one sample per pixel of the projected line; the whole budget where an end is
+        // out of view (the line then runs off the frame, and the samples left test nothing).
+        let span = match (self.camera.project_ground(lx, ly), self.camera.project_ground(rx, ry)) {
+            (Some(a), Some(b)) => libm::hypotf(a.col - b.col, a.row - b.row),
+            _ => MAX_SWEEP_SAMPLES as f32,
+        };
+        // NaN casts to 0; the clamp keeps at least both ends and the middle.
+        let samples = (libm::ceilf(span.min(MAX_SWEEP_SAMPLES as f32)) as usize + 1).clamp(3, MAX_SWEEP_SAMPLES);
+        let last = (samples - 1) as f32;
+        (0..samples).any(|i| {
+            let t = i as f32 / last;
+            self.obstacle_pixel(image, lx + t * (rx - lx), ly + t * (ry - ly))
+        })
+    }
+
+    /// Whether the ground point (x, y) may be hidden by an obstacle: a pixel that sees the
+    /// point's distance shows an obstacle class, and so does the pixel above it or one beside
+    /// it. A real obstacle stands up and has width; perception noise mostly flips lone pixels,
+    /// which the pairing ignores. A pixel shows what its centre ray meets, and far away one
+    /// row spans metres of ground: a point in the upper (farther) half of its pixel is also
+    /// tested in the row above, so an obstacle just short of it is not missed.
+    fn obstacle_pixel(&self, image: &SegmentationImage, x: f32, y: f32) -> bool {
+        let Some(point) = self.camera.project_ground(x, y) else { return false };
+        let Some((row, col)) = point.index() else { return false };
+        if (row as f32) < self.camera.horizon_row() {
+            return false;
+        }
+        let is = |r: usize, c: usize| image.class(r, c).is_some_and(Class::is_obstacle);
+        let standing = |r: usize| {
+            is(r, col)
+                && ((r > 0 && is(r - 1, col))
+                    || (col > 0 && is(r, col - 1))
+                    || (col + 1 < IMAGE_WIDTH && is(r, col + 1)))
+        };
+        standing(row) || (point.row - (row as f32) < 0.5 && row > 0 && standing(row - 1))
     }
 
     /// Whether most of the 3×3 pixels around the ground point (x, y) satisfy `pred`

@@ -62,5 +62,6 @@ fn paper_network_gives_the_golden_hashes() {
 
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else.
 const GOLDEN_SMALL: [u64; 3] = [0x324ec8659fae0408, 0x433bc76a59aacef2, 0x153a6f67b6abaff4];
-/// CRC of the generated paper-size weight file, and the hashes of its commands.
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xed542af6, [0x77368661e280cf83, 0xbfb78b87f7b3fa0f]);
+/// CRC of the generated paper-size weight file, and the hashes of its commands (the second
+/// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xed542af6, [0x77368661e280cf83, 0xbc1061c28d1170a0]);

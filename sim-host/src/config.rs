@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, Rule};
 
+/// Below this speed, m/s, a car stands still (see [`SimConfig::stall_timeout`]).
+pub const STALL_SPEED: f32 = 0.5;
+
 /// The whole simulator configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -32,6 +35,14 @@ pub struct SimConfig {
     pub max_episode_steps: u32,
     /// Speed of a freshly spawned agent, m/s. Default 8.
     pub initial_speed: f32,
+    /// Standing still (under [`STALL_SPEED`]) this long ends the episode as a terminal
+    /// *stall*, s; 0 never. Default 0. A car the cage has stopped 2 m behind an obstacle
+    /// cannot move again — the curvature-rate limit allows no swerve round it from a
+    /// standstill — and without an end it sits out the episode collecting the acceptance and
+    /// placement reward (measured: quick policies stood 1,500 of 2,000 decisions); with a
+    /// timeout, evaluation counts such episodes (`stall_rate`) and training sees them as
+    /// failures.
+    pub stall_timeout: f32,
     /// Share of camera pixels mislabelled by perception noise, in [0, 0.5]. Default 0.05.
     pub noise_rate: f32,
     /// Share of the noise placed on class-boundary pixels, in [0, 1]. Default 0.85.
@@ -63,6 +74,7 @@ impl Default for SimConfig {
             decision_hz: 10,
             max_episode_steps: 2000,
             initial_speed: 8.0,
+            stall_timeout: 0.0,
             noise_rate: 0.05,
             noise_boundary_share: 0.85,
             track: TrackLayout::default(),
@@ -438,6 +450,7 @@ impl SimConfig {
             return Err(ConfigError { key: "max_episode_steps", value: 0.0, rule: Rule::NotPositive });
         }
         non_negative("initial_speed", self.initial_speed)?;
+        non_negative("stall_timeout", self.stall_timeout)?;
         within("noise_rate", self.noise_rate, 0.0, 0.5)?;
         within("noise_boundary_share", self.noise_boundary_share, 0.0, 1.0)?;
         self.validate_track()?;

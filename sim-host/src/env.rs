@@ -34,7 +34,7 @@ use crate::world::{AgentState, World};
 pub struct AgentStep {
     /// The reward: the sum of `reward_terms`.
     pub reward: f32,
-    /// The episode ended in a terminal state (collision or off-road): bootstrap with 0.
+    /// The episode ended in a terminal state (collision, off-road or stall): bootstrap with 0.
     pub terminated: bool,
     /// The episode hit the step limit: bootstrap with V(`final_observation`).
     pub truncated: bool,
@@ -46,6 +46,8 @@ pub struct AgentStep {
     pub collided: bool,
     /// The car reached non-drivable surface.
     pub off_road: bool,
+    /// The car stood still for the config's `stall_timeout` (terminal).
+    pub stalled: bool,
     /// Disturbance rating D ∈ [0, 10] of the executed motion.
     pub disturbance: f32,
     /// Progress along the track in this step, m.

@@ -22,6 +22,8 @@ pub struct EpisodeRecord {
     pub collided: bool,
     /// It ended off the road.
     pub off_road: bool,
+    /// It ended standing still (stalled).
+    pub stalled: bool,
     /// Trajectories the controller rejected.
     pub rejections: u32,
     /// Full laps completed in the episode.
@@ -53,6 +55,11 @@ impl EvalSummary {
         self.share(|e| e.off_road)
     }
 
+    /// Share of episodes that ended stalled.
+    pub fn stall_rate(&self) -> f32 {
+        self.share(|e| e.stalled)
+    }
+
     /// Mean episode return.
     pub fn mean_return(&self) -> f32 {
         if self.episodes.is_empty() {
@@ -79,7 +86,7 @@ impl EvalSummary {
 /// How far [`evaluate`] follows each episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Horizon {
-    /// To its end (collision, off-road or time-out): returns are full episode returns.
+    /// To its end (collision, off-road, stall or time-out): returns are full episode returns.
     #[default]
     FullEpisode,
     /// To its end or its first completed lap, whichever comes first: enough to judge lap
@@ -131,6 +138,7 @@ pub fn evaluate_to(
                         lap_step: lap_step[i],
                         collided: step.collided,
                         off_road: step.off_road,
+                        stalled: step.stalled,
                         rejections: step.episode_rejections,
                         laps: step.laps_completed,
                         mean_disturbance: (disturbance[i] / step.episode_steps.max(1) as f64) as f32,

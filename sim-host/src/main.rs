@@ -230,18 +230,19 @@ fn eval(mut config: SimConfig, seeds: u64, kind: DriverKind) -> Result<()> {
     let summary = evaluate(&mut env, driver.as_mut(), &seeds)?;
     println!(
         "episodes {}: lap completed without collision {:.1}%, collisions {:.1}%, off road {:.1}%, \
-         rejected {:.1}% of trajectories, mean return {:.2}",
+         stalled {:.1}%, rejected {:.1}% of trajectories, mean return {:.2}",
         summary.episodes.len(),
         100.0 * summary.lap_completion_rate(),
         100.0 * summary.collision_rate(),
         100.0 * summary.off_road_rate(),
+        100.0 * summary.stall_rate(),
         100.0 * summary.rejection_rate(),
         summary.mean_return()
     );
     for e in &summary.episodes {
         println!(
-            "  seed {} agent {}: {} steps, return {:.1}, lap at {:?}, collided {}, off road {}, rejections {}",
-            e.seed, e.agent, e.steps, e.total_return, e.lap_step, e.collided, e.off_road, e.rejections
+            "  seed {} agent {}: {} steps, return {:.1}, lap at {:?}, collided {}, off road {}, stalled {}, rejections {}",
+            e.seed, e.agent, e.steps, e.total_return, e.lap_step, e.collided, e.off_road, e.stalled, e.rejections
         );
     }
     Ok(())

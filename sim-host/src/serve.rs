@@ -13,7 +13,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use egodrive_ipc::payload::{
-    CONTROL_RESET, STEP_COLLIDED, STEP_HAS_FINAL, STEP_MISSED, STEP_OFF_ROAD, STEP_TERMINATED, STEP_TRUNCATED,
+    CONTROL_RESET, STEP_COLLIDED, STEP_HAS_FINAL, STEP_MISSED, STEP_OFF_ROAD, STEP_STALLED, STEP_TERMINATED,
+    STEP_TRUNCATED,
 };
 use egodrive_ipc::{CommandV1, ControlV1, Domain, Frame, IpcError, ObservationV1, Role, Services, StepResultV1, Wake};
 use egodrive_shared::{Command, Observation};
@@ -221,6 +222,7 @@ pub fn step_to_wire(frame: Frame, st: &AgentStep, missed: bool) -> StepResultV1 
         (st.truncated, STEP_TRUNCATED),
         (st.collided, STEP_COLLIDED),
         (st.off_road, STEP_OFF_ROAD),
+        (st.stalled, STEP_STALLED),
         (missed, STEP_MISSED),
         (st.final_observation.is_some(), STEP_HAS_FINAL),
     ] {
@@ -285,6 +287,7 @@ pub fn step_from_wire(w: &StepResultV1) -> AgentStep {
         controller,
         collided: w.flags & STEP_COLLIDED != 0,
         off_road: w.flags & STEP_OFF_ROAD != 0,
+        stalled: w.flags & STEP_STALLED != 0,
         disturbance: w.disturbance,
         progress: w.progress,
         laps_completed: w.laps_completed,

@@ -64,6 +64,67 @@ fn veering_off_the_pavement_is_a_terminal_off_road() {
     panic!("the car never left the road");
 }
 
+/// Agent 0 of `env` told to hold still: every command a stop at 3 m/s² (what the cage's
+/// minimum-risk manoeuvre plans) from the current speed, all knots at speed 0.
+fn stop_command(env: &VecEnv) -> egodrive_shared::Command {
+    let obs = env.observations()[0].clone();
+    let mut action = [0.0f32; 12];
+    for k in 0..6 {
+        let t = 0.5 * (k + 1) as f32;
+        action[2 * k + 1] = 2.0 * (obs.ego.speed - 3.0 * t).max(0.0) / 20.0 - 1.0;
+    }
+    answer(&obs, expand(&action, obs.ego.speed, &env.config().trajectory))
+}
+
+#[test]
+fn standing_still_for_the_stall_timeout_ends_the_episode_as_a_stall() {
+    let config = SimConfig { agents: 1, obstacles: no_obstacles(), stall_timeout: 3.0, ..SimConfig::default() };
+    let mut env = VecEnv::new(config).unwrap();
+    env.reset(4);
+    let mut first_still = None;
+    for _ in 0..200 {
+        let step = env.step(&[stop_command(&env)]).unwrap()[0].clone();
+        if step.done() {
+            assert!(step.stalled && step.terminated && !step.truncated && !step.collided && !step.off_road);
+            let still = first_still.expect("it stalled without standing still");
+            // 3 s at 10 decisions a second, counting the first decision that ended still.
+            assert_eq!(step.episode_steps, still + 29);
+            // The stall crosses the iceoryx2 wire form intact.
+            let frame = egodrive_ipc::Frame { tick: 1, reset_id: 0, agent: 0 };
+            let back = egodrive_sim::serve::step_from_wire(&egodrive_sim::serve::step_to_wire(frame, &step, false));
+            assert!(back.stalled && back.terminated);
+            return;
+        }
+        assert!(!step.stalled);
+        if env.agents()[0].vehicle.speed.abs() < egodrive_sim::config::STALL_SPEED {
+            first_still.get_or_insert(step.episode_steps);
+        } else {
+            // Once stopped, it stays stopped.
+            assert!(first_still.is_none());
+        }
+    }
+    panic!("standing still never ended the episode");
+}
+
+#[test]
+fn a_zero_stall_timeout_lets_a_car_stand_until_the_step_limit() {
+    let config = SimConfig {
+        agents: 1,
+        obstacles: no_obstacles(),
+        stall_timeout: 0.0,
+        max_episode_steps: 150,
+        ..SimConfig::default()
+    };
+    let mut env = VecEnv::new(config).unwrap();
+    env.reset(4);
+    for k in 1..=150u32 {
+        let step = env.step(&[stop_command(&env)]).unwrap()[0].clone();
+        assert!(!step.stalled);
+        assert_eq!(step.done(), k == 150);
+        assert_eq!(step.truncated, k == 150);
+    }
+}
+
 #[test]
 fn the_step_limit_truncates_and_hands_back_the_last_observation() {
     let config = SimConfig { agents: 2, max_episode_steps: 5, ..SimConfig::default() };

@@ -101,6 +101,13 @@ pub fn training_limits(sim: &SimConfig) -> SafetyLimits {
 /// Placement (the share of the planned trajectory on the pavement) is the one term that
 /// answers a steering choice at once; with 0.05 the first signal of a missed bend was the
 /// off-road penalty seconds later, and learning to follow bends was slow.
+///
+/// Acceptance and placement are paid standing still too (0.3 a decision, against 0.1 more
+/// for driving at 10 m/s), and quick policies stop behind the first obstacle in their lane
+/// instead of changing lanes. Measured, and left at the defaults: a progress weight of 0.4
+/// instead of 0.1, and ending episodes after 10 s standing still (`sim.stall_timeout`), each
+/// in one quick run, gave the same 600-decision return (150–154 against 153–156) and no lane
+/// changes.
 pub fn training_sim(sim: SimConfig) -> SimConfig {
     let reward = egodrive_sim::config::RewardWeights { placement: 0.25, ..sim.reward };
     SimConfig { reward, ..sim }

@@ -37,6 +37,8 @@ pub struct PolicyEvaluation {
     pub collision_rate: f32,
     /// Share of episodes that ended off the road.
     pub off_road_rate: f32,
+    /// Share of episodes that ended standing still (stalled).
+    pub stall_rate: f32,
     /// Share of decisions whose trajectory the controller rejected.
     pub reject_rate: f32,
     /// Mean disturbance rating D ∈ [0, 10] (comfort; 0 is best).
@@ -61,6 +63,7 @@ impl PolicyEvaluation {
             lap_completion_rate: summary.lap_completion_rate(),
             collision_rate: summary.collision_rate(),
             off_road_rate: summary.off_road_rate(),
+            stall_rate: summary.stall_rate(),
             reject_rate: summary.rejection_rate(),
             mean_disturbance: mean(&|r| r.mean_disturbance),
             mean_length: mean(&|r| r.steps as f32),

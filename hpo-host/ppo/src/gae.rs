@@ -3,7 +3,7 @@
 //! Experience is cut into segments at `time_horizon` steps or at the end of an episode. The
 //! value after the segment's last step bootstraps the tail: V(next observation) when the
 //! segment was cut by the horizon or the episode timed out (truncated), and 0 when the
-//! episode terminated (collision, off-road).
+//! episode terminated (collision, off-road, stall).
 
 /// How a segment ended, which decides its bootstrap value.
 #[derive(Debug, Clone, Copy, PartialEq)]

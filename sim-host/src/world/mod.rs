@@ -12,7 +12,7 @@ use egodrive_shared::dims::TRAJECTORY_POINTS;
 use egodrive_shared::{Command, EgoState, Observation, SegmentationImage, Trajectory};
 
 use crate::camera::{Camera, ClassFrame, TaggedSolid};
-use crate::config::SimConfig;
+use crate::config::{STALL_SPEED, SimConfig};
 use crate::controller::{Controller, RejectReason};
 use crate::env::AgentStep;
 use crate::noise::{self, NoiseStats};
@@ -37,6 +37,8 @@ pub struct EpisodeStats {
     pub progress: f32,
     /// Trajectories the controller rejected.
     pub rejections: u32,
+    /// Consecutive decisions ended standing still.
+    pub still_steps: u32,
 }
 
 /// One agent's car and bookkeeping.
@@ -360,18 +362,22 @@ impl World {
             ep.terms.add(&terms);
             ep.progress += progress;
             ep.rejections += u32::from(!verdict.is_accepted());
-            let terminated = report.collided || report.off_road;
+            ep.still_steps = if agent.vehicle.speed.abs() < STALL_SPEED { ep.still_steps + 1 } else { 0 };
+            let timeout = self.config.stall_timeout;
+            let stalled = timeout > 0.0 && ep.still_steps as f32 >= timeout * self.config.decision_hz as f32;
+            let terminated = report.collided || report.off_road || stalled;
             let truncated = !terminated && ep.steps >= self.config.max_episode_steps;
             let laps = (ep.progress.max(0.0) / lap).floor();
             if terminated || truncated {
                 ended.push(i);
                 log::debug!(
-                    "agent {i}: episode ended after {} steps, return {:.2}, {:.0} m{}{}",
+                    "agent {i}: episode ended after {} steps, return {:.2}, {:.0} m{}{}{}",
                     ep.steps,
                     ep.total_return,
                     ep.progress,
                     if report.collided { ", collision" } else { "" },
-                    if report.off_road { ", off road" } else { "" }
+                    if report.off_road { ", off road" } else { "" },
+                    if stalled { ", stalled" } else { "" }
                 );
             }
             out.push(AgentStep {
@@ -382,6 +388,7 @@ impl World {
                 controller: verdict,
                 collided: report.collided,
                 off_road: report.off_road,
+                stalled,
                 disturbance: outcome.disturbance,
                 progress,
                 laps_completed: laps as u32,
