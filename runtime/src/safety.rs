@@ -16,6 +16,7 @@
 //! Every rule that acts sets its [`SafetyRule`] flag. The invariant, tested over random and
 //! adversarial inputs: every output satisfies every limit, or is the minimum-risk manoeuvre.
 
+use egodrive_shared::camera::PixelPoint;
 use egodrive_shared::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH};
 use egodrive_shared::{
     CameraModel, Class, EgoState, MESSAGE_VERSION, Observation, SafetyFlags, SafetyLimits, SafetyReport, SafetyRule,
@@ -270,31 +271,46 @@ impl SafetyCage {
         let (c, s) = heading;
         let w = self.limits.half_width + SWEEP_MARGIN;
         let (lx, ly, rx, ry) = (x - s * w, y + c * w, x + s * w, y - c * w);
-        // About one sample per pixel of the projected line; the whole budget where an end is
-        // out of view (the line then runs off the frame, and the samples left test nothing).
-        let span = match (self.camera.project_ground(lx, ly), self.camera.project_ground(rx, ry)) {
-            (Some(a), Some(b)) => libm::hypotf(a.col - b.col, a.row - b.row),
-            _ => MAX_SWEEP_SAMPLES as f32,
-        };
-        // NaN casts to 0; the clamp keeps at least both ends and the middle.
-        let samples = (libm::ceilf(span.min(MAX_SWEEP_SAMPLES as f32)) as usize + 1).clamp(3, MAX_SWEEP_SAMPLES);
-        let last = (samples - 1) as f32;
-        (0..samples).any(|i| {
-            let t = i as f32 / last;
-            self.obstacle_pixel(image, lx + t * (rx - lx), ly + t * (ry - ly))
-        })
+        let horizon = self.camera.horizon_row();
+        // About one sample per pixel of the projected line (NaN casts to 0; the clamp keeps
+        // at least both ends and the middle).
+        let count =
+            |span: f32| (libm::ceilf(span.min(MAX_SWEEP_SAMPLES as f32)) as usize + 1).clamp(3, MAX_SWEEP_SAMPLES);
+        match (self.camera.project_ground(lx, ly), self.camera.project_ground(rx, ry)) {
+            // Both ends in front of the lens: a pinhole maps the ground line onto the image
+            // segment between their pixels, so the samples step along that segment.
+            (Some(a), Some(b)) => {
+                let samples = count(libm::hypotf(a.col - b.col, a.row - b.row));
+                let last = (samples - 1) as f32;
+                (0..samples).any(|i| {
+                    let t = i as f32 / last;
+                    let p = PixelPoint { row: a.row + t * (b.row - a.row), col: a.col + t * (b.col - a.col) };
+                    self.obstacle_at(image, p, horizon)
+                })
+            }
+            // An end behind the lens: sample the ground line itself, the whole budget.
+            _ => {
+                let last = (MAX_SWEEP_SAMPLES - 1) as f32;
+                (0..MAX_SWEEP_SAMPLES).any(|i| {
+                    let t = i as f32 / last;
+                    self.camera
+                        .project_ground(lx + t * (rx - lx), ly + t * (ry - ly))
+                        .is_some_and(|p| self.obstacle_at(image, p, horizon))
+                })
+            }
+        }
     }
 
-    /// Whether the ground point (x, y) may be hidden by an obstacle: a pixel that sees the
-    /// point's distance shows an obstacle class, and so does the pixel above it or one beside
-    /// it. A real obstacle stands up and has width; perception noise mostly flips lone pixels,
-    /// which the pairing ignores. A pixel shows what its centre ray meets, and far away one
-    /// row spans metres of ground: a point in the upper (farther) half of its pixel is also
-    /// tested in the row above, so an obstacle just short of it is not missed.
-    fn obstacle_pixel(&self, image: &SegmentationImage, x: f32, y: f32) -> bool {
-        let Some(point) = self.camera.project_ground(x, y) else { return false };
+    /// Whether the ground point seen at pixel position `point` may be hidden by an obstacle:
+    /// its pixel shows an obstacle class, and so does the pixel above it or one beside it. A
+    /// real obstacle stands up and has width; perception noise mostly flips lone pixels, which
+    /// the pairing ignores. A pixel shows what its centre ray meets, and far away one row spans
+    /// metres of ground: a point in the upper (farther) half of its pixel is also tested in the
+    /// row above, so an obstacle just short of it is not missed. Nothing at or above the
+    /// `horizon` row is ground.
+    fn obstacle_at(&self, image: &SegmentationImage, point: PixelPoint, horizon: f32) -> bool {
         let Some((row, col)) = point.index() else { return false };
-        if (row as f32) < self.camera.horizon_row() {
+        if (row as f32) < horizon {
             return false;
         }
         let is = |r: usize, c: usize| image.class(r, c).is_some_and(Class::is_obstacle);
