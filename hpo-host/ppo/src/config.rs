@@ -38,6 +38,13 @@ pub struct PpoConfig {
     pub ratio: RatioMode,
     /// Adam's ε. Default 1e-8 (PyTorch/ML-Agents; burn's own default is 1e-5).
     pub adam_epsilon: f32,
+    /// Correlation ρ of each agent's exploration noise from one decision to the next, in
+    /// [0, 1): z_t = ρ·z_{t−1} + √(1−ρ²)·η_t with η_t standard normal, restarted with each
+    /// episode. Every draw stays standard normal, so the runtime's log-prob is unchanged;
+    /// ρ > 0 holds a perturbation for about 1/(1−ρ) decisions (gSDE and Ornstein–Uhlenbeck
+    /// exploration do the same), which a trajectory replanned at 10 Hz needs before a lateral
+    /// perturbation moves the car. Default 0 (ML-Agents: independent draws).
+    pub noise_correlation: f32,
 }
 
 impl Default for PpoConfig {
@@ -56,6 +63,7 @@ impl Default for PpoConfig {
             patience: 50,
             ratio: RatioMode::PerDimension,
             adam_epsilon: 1e-8,
+            noise_correlation: 0.0,
         }
     }
 }
@@ -107,7 +115,13 @@ pub fn training_limits(sim: &SimConfig) -> SafetyLimits {
 /// instead of changing lanes. Measured, and left at the defaults: a progress weight of 0.4
 /// instead of 0.1, and ending episodes after 10 s standing still (`sim.stall_timeout`), each
 /// in one quick run, gave the same 600-decision return (150–154 against 153–156) and no lane
-/// changes.
+/// changes. Also measured and not kept (quick runs with correlated exploration noise,
+/// 2,000-decision evaluation on 20 seeds, 0 laps in every one): scaling acceptance and
+/// placement by speed / 5 m/s so that standing earns nothing, and a penalty of 0.2 for each
+/// decision in which the cage braked for an obstacle on the plan. The cars still stopped
+/// behind the first obstacle in their lane; `examples/obstacle_visibility.rs` of the
+/// simulator shows why: at 15–25 m, where a lane change within the curvature-rate limit must
+/// begin, an obstacle covers 0–6 pixels of the 42×42 input (0–18 at 84×84; a cone at most 4).
 pub fn training_sim(sim: SimConfig) -> SimConfig {
     let reward = egodrive_sim::config::RewardWeights { placement: 0.25, ..sim.reward };
     SimConfig { reward, ..sim }
@@ -119,7 +133,8 @@ pub enum Preset {
     /// Sized for 2 CPU cores and ≤ 15 minutes: 42×42 input, 64-unit heads.
     Quick,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
-    /// steps (about 2 minutes alone on 2 cores), so a 10-trial study fits in 30 minutes.
+    /// steps (under a minute on 2 cores), so a 10-trial study, two at a time, takes about
+    /// 3 minutes.
     QuickTrial,
     /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
     Paper,
@@ -170,6 +185,7 @@ impl TrainConfig {
                     max_updates: 120,
                     patience: 60,
                     beta: 1e-3,
+                    noise_correlation: 0.9,
                     ..PpoConfig::default()
                 },
                 network: NetworkShape {
@@ -263,6 +279,9 @@ impl TrainConfig {
         }
         if !(p.adam_epsilon > 0.0) {
             return bad("ppo.adam_epsilon", "must be positive");
+        }
+        if !(p.noise_correlation >= 0.0 && p.noise_correlation < 1.0) {
+            return bad("ppo.noise_correlation", "must be in [0, 1)");
         }
         if let Err(e) = self.network.validate() {
             return Err(ConfigError { key: "network", reason: format!("{e:?}") });

@@ -6,6 +6,7 @@
 //!
 //! - [`bench`]: update and end-to-end training throughput probes;
 //! - [`config`]: [`TrainConfig`] from TOML, with the `quick` and `paper` presets;
+//! - [`exploration`]: the seeded, optionally time-correlated noise of sampled actions;
 //! - [`eval`]: the deterministic policy on held-out seeds ([`eval::evaluate_policy`]);
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
 //! - [`model`]: the [`ActorCritic`] in burn, with weight-file import and export;
@@ -23,6 +24,7 @@ pub mod bench;
 pub mod buffer;
 pub mod config;
 pub mod eval;
+pub mod exploration;
 pub mod gae;
 pub mod ipc;
 pub mod loss;

@@ -78,12 +78,44 @@ impl ActorCritic {
     }
 
     /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled).
+    ///
+    /// Each convolution runs as one matrix product over its input's patches
+    /// (`image_patches` for the first, whose input needs no gradient, `patches` for the
+    /// second): burn flex's direct convolution was the trainer's bottleneck at our small
+    /// channel counts, its matrix product (the `gemm` crate) is not. Measured with `bench
+    /// ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms, 84×84 324 → 254 ms (with
+    /// a training run beside it; the allocator did the rest, see the binary's Cargo.toml).
+    /// [`ActorCritic::forward_reference`] keeps burn's `Conv2d` as the test oracle, for values
+    /// and gradients (`tests/parity.rs`).
     pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
+        let [b, _, side, _] = images.dims();
+        let device = images.device();
+        let pixels = images.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let (cols, out) = image_patches(&pixels, b, side);
+        let cols = Tensor::<2>::from_data(
+            TensorData::new(cols, [b * out * out, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]),
+            &device,
+        );
+        let c1 = self.conv1.weight.dims()[0];
+        let w1: Tensor<2> = self.conv1.weight.val().reshape([c1, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]);
+        let x = dense_conv(&self.conv1, cols, w1.transpose()).reshape([b, out, out, c1]);
+        let x = self.conv2_nhwc(x);
+        let [b, h, w, c] = x.dims();
+        // NHWC already: flattening gives the runtime's HWC order.
+        self.heads(x.reshape([b, h * w * c]))
+    }
+
+    /// The same network through burn's own `Conv2d` (the oracle of [`ActorCritic::forward`]).
+    pub fn forward_reference(&self, images: Tensor<4>) -> ActorCriticOutput {
         let x = relu(self.conv1.forward(images));
         let x = relu(self.conv2.forward(x));
         let [b, c, h, w] = x.dims();
         // Flatten in HWC order, the runtime's layout.
-        let flat: Tensor<2> = x.permute([0, 2, 3, 1]).reshape([b, h * w * c]);
+        self.heads(x.permute([0, 2, 3, 1]).reshape([b, h * w * c]))
+    }
+
+    fn heads(&self, flat: Tensor<2>) -> ActorCriticOutput {
+        let b = flat.dims()[0];
         let a = relu(self.actor1.forward(flat.clone()));
         let a = relu(self.actor2.forward(a));
         let mean = self.mean.forward(a);
@@ -174,4 +206,77 @@ impl ActorCritic {
             tensors.iter().find(|(t, _)| *t == k).map_or(&[][..], |(_, v)| v)
         })
     }
+}
+
+/// ReLU(patches × weight + bias): a convolution once its input is laid out as patches.
+fn dense_conv(conv: &Conv2d, cols: Tensor<2>, weight: Tensor<2>) -> Tensor<2> {
+    let mut y = cols.matmul(weight);
+    if let Some(bias) = &conv.bias {
+        y = y + bias.val().unsqueeze::<2>();
+    }
+    relu(y)
+}
+
+impl ActorCritic {
+    /// The second convolution on NHWC `x` (`[batch, h, w, c1]` → `[batch, out, out, c2]`).
+    fn conv2_nhwc(&self, x: Tensor<4>) -> Tensor<4> {
+        let [cout, cin, _, _] = self.conv2.weight.dims();
+        let cols = patches(x, CONV2_KERNEL, CONV2_STRIDE);
+        let [b, oh, ow, k] = cols.dims();
+        // OIHW with ky = stride·by + iy → rows in the patches' (by, bx, iy, ix, c) order.
+        let s = CONV2_STRIDE;
+        let w: Tensor<2> = self
+            .conv2
+            .weight
+            .val()
+            .reshape([cout, cin, 2, s, 2, s])
+            .permute([0, 2, 4, 3, 5, 1])
+            .reshape([cout, k])
+            .transpose();
+        dense_conv(&self.conv2, cols.reshape([b * oh * ow, k]), w).reshape([b, oh, ow, cout])
+    }
+}
+
+/// The first convolution's patches of `batch` CHW images of `side`² pixels: one row per
+/// output position (batch, oy, ox), columns in (c, ky, kx) order, i.e. the OIHW weight
+/// flattened. The images need no gradient, so this is plain copying, eight pixels at a time.
+/// Returns the rows and the output side.
+fn image_patches(pixels: &[f32], batch: usize, side: usize) -> (Vec<f32>, usize) {
+    let (k, s, c) = (CONV1_KERNEL, CONV1_STRIDE, IMAGE_CHANNELS);
+    let out = (side - k) / s + 1;
+    let mut cols = Vec::with_capacity(batch * out * out * c * k * k);
+    for image in pixels.chunks_exact(c * side * side).take(batch) {
+        for oy in 0..out {
+            for ox in 0..out {
+                for plane in image.chunks_exact(side * side) {
+                    for ky in 0..k {
+                        let start = (oy * s + ky) * side + ox * s;
+                        cols.extend_from_slice(&plane[start..start + k]);
+                    }
+                }
+            }
+        }
+    }
+    (cols, out)
+}
+
+/// The patches of a `kernel`×`kernel`, stride-`stride` convolution over NHWC `x`, for
+/// `kernel = 2·stride`: `[batch, out, out, kernel²·c]`, columns in (by, bx, iy, ix, c) order
+/// where ky = stride·by + iy. Space-to-depth by `stride` turns the convolution into a 2×2,
+/// stride-1 one, whose patches are four shifted slices; every step is a reshape, permute,
+/// slice or concatenation, so autodiff carries the gradient through.
+fn patches(x: Tensor<4>, kernel: usize, stride: usize) -> Tensor<4> {
+    debug_assert_eq!(kernel, 2 * stride, "patches needs kernel = 2 × stride");
+    let [b, h, w, c] = x.dims();
+    let (oh, ow) = ((h - kernel) / stride + 1, (w - kernel) / stride + 1);
+    let (bh, bw) = (oh + 1, ow + 1);
+    let blocks: Tensor<4> = x
+        .slice([0..b, 0..bh * stride, 0..bw * stride, 0..c])
+        .reshape([b, bh, stride, bw, stride, c])
+        .permute([0, 1, 3, 2, 4, 5])
+        .reshape([b, bh, bw, stride * stride * c]);
+    let sc = stride * stride * c;
+    let shifted =
+        [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(by, bx)| blocks.clone().slice([0..b, by..by + oh, bx..bx + ow, 0..sc]));
+    Tensor::cat(shifted.to_vec(), 3)
 }

@@ -17,13 +17,13 @@ use egodrive_shared::WeightFile;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, SafetyRule};
+use rand::SeedableRng;
 use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 
 use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages};
 use crate::config::TrainConfig;
+use crate::exploration::ExplorationNoise;
 use crate::loss::{Targets, ppo_loss};
 use crate::model::ActorCritic;
 use crate::rollout::{InProcess, Rollout};
@@ -233,6 +233,8 @@ pub fn train_with(
         )
     };
     let mut policy_bytes = export(&model, start)?;
+    // Carried across updates: an episode's noise does not restart at an update boundary.
+    let mut noise = ExplorationNoise::new(n, p.noise_correlation);
     for update in start..p.max_updates {
         let started = std::time::Instant::now();
         let weights = AlignedBytes::from_slice(&policy_bytes);
@@ -248,9 +250,7 @@ pub fn train_with(
         };
         while buffer.len() < buffer_size {
             let inputs: Vec<Vec<u8>> = rollout.observations().iter().map(|obs| network_input(obs, d)).collect();
-            let noise: Vec<[f32; ACTION_DIM]> =
-                (0..n).map(|_| core::array::from_fn(|_| rng.sample(StandardNormal))).collect();
-            let (cmds, steps) = rollout.act_and_step(&mut rt, &noise)?;
+            let (cmds, steps) = rollout.act_and_step(&mut rt, noise.next(&mut rng))?;
             let (cmds, steps) = (cmds.to_vec(), steps.to_vec());
             env_steps += n as u64;
             for (i, ((st, input), cmd)) in steps.iter().zip(inputs).zip(&cmds).enumerate() {
@@ -279,6 +279,7 @@ pub fn train_with(
                     _ => 0.0,
                 };
                 if st.done() {
+                    noise.restart(i);
                     returns.push(st.episode_return);
                     lengths.push(st.episode_steps as f32);
                 }

@@ -43,3 +43,75 @@ fn burn_and_runtime_agree() {
         }
     }
 }
+
+/// The trainer's convolutions run as matrix products over patches; burn's own `Conv2d` is
+/// their oracle, for the outputs and for every parameter's gradient through the PPO loss.
+#[test]
+fn matmul_convolutions_match_burns_conv2d_in_value_and_gradient() {
+    use burn::optim::{GradientsParams, SgdConfig};
+    use egodrive_ppo::loss::{RatioMode, Targets, ppo_loss};
+    use egodrive_shared::network::TensorKind;
+    use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+
+    let device = Device::flex().autodiff();
+    device.seed(7);
+    for shape in [support::SMALL, NetworkShape::PAPER] {
+        let side = shape.input_side();
+        let b = 3;
+        let noise =
+            |n: usize, k: f32| -> Vec<f32> { (0..n).map(|i| ((i as f32 * 0.37 + k).sin() * 43.7).fract()).collect() };
+        let pixels: Vec<f32> = noise(b * 3 * side * side, 0.1).iter().map(|v| v.abs()).collect();
+        let images = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, side, side]), &device);
+        let targets = || Targets {
+            actions: Tensor::from_data(TensorData::new(noise(b * 12, 1.0), [b, 12]), &device),
+            old_log_prob: Tensor::from_data(TensorData::new(noise(b * 12, 2.0), [b, 12]), &device),
+            advantages: Tensor::from_data(TensorData::new(noise(b, 3.0), [b]), &device),
+            returns: Tensor::from_data(TensorData::new(noise(b, 4.0), [b]), &device),
+            old_values: Tensor::from_data(TensorData::new(noise(b, 5.0), [b]), &device),
+        };
+        let model = ActorCritic::init(&shape, &device);
+        let export =
+            |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+        let before = export(&model);
+
+        let fast = model.forward(images.clone());
+        let oracle = model.forward_reference(images.clone());
+        let diff = |a: Tensor<2>, b: Tensor<2>| -> f32 {
+            let (a, b) = (a.into_data().try_to_vec::<f32>().unwrap(), b.into_data().try_to_vec::<f32>().unwrap());
+            a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+        };
+        assert!(diff(fast.mean.clone(), oracle.mean.clone()) <= 1e-5, "{shape:?} mean");
+        assert!(diff(fast.value.clone().unsqueeze(), oracle.value.clone().unsqueeze()) <= 1e-5, "{shape:?} value");
+
+        // One plain SGD step of learning rate 1 per path: weights before minus after is the gradient.
+        let stepped = |out| {
+            let loss = ppo_loss(out, targets(), 0.2, 1e-3, RatioMode::PerDimension);
+            let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+            export(&SgdConfig::new().init().step(1.0, model.clone(), grads))
+        };
+        let (after_fast, after_oracle) = (stepped(fast), stepped(oracle));
+        let (w0, wf, wo) = (
+            WeightFile::parse(&before).unwrap(),
+            WeightFile::parse(&after_fast).unwrap(),
+            WeightFile::parse(&after_oracle).unwrap(),
+        );
+        for kind in [
+            TensorKind::Conv1Weight,
+            TensorKind::Conv1Bias,
+            TensorKind::Conv2Weight,
+            TensorKind::Conv2Bias,
+            TensorKind::ActorFc1Weight,
+            TensorKind::CriticFc1Weight,
+        ] {
+            let grad = |w: &WeightFile<'_>| -> Vec<f32> {
+                w0.tensor(kind).iter().zip(w.tensor(kind)).map(|(a, b)| a - b).collect()
+            };
+            let (gf, go) = (grad(&wf), grad(&wo));
+            let scale = go.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+            let worst = gf.iter().zip(&go).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            println!("{shape:?} {kind:?}: max |grad| {scale:e}, max |Δgrad| {worst:e}");
+            assert!(scale > 0.0, "{kind:?} gets no gradient");
+            assert!(worst <= 1e-3 * scale, "{kind:?}: {worst:e} against {scale:e}");
+        }
+    }
+}

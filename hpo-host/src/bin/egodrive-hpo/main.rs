@@ -8,6 +8,10 @@ mod policy;
 
 use std::process::ExitCode;
 
+/// Keeps the trainer's large tensor buffers mapped between minibatches (see Cargo.toml).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match cli::run() {

@@ -1,0 +1,61 @@
+//! How many pixels of the network's input each obstacle kind covers at each gap ahead, at
+//! the paper's 84×84 and at the quick preset's 42×42 (centre-pixel downsampling, as the
+//! trainer and the runtime do it), from the real camera without noise. Under the training
+//! limits (curvature rate ≤ 0.018 1/m² at any speed) moving 3.5 m sideways takes at least
+//! 18 m of road and clearing a centred cone 13 m, so a policy must see an obstacle in its lane
+//! at least that far ahead to drive round it.
+//!
+//! `cargo run --release -p egodrive-sim --example obstacle_visibility`
+
+use egodrive_shared::CameraModel;
+use egodrive_sim::camera::{Camera, ClassFrame, TaggedSolid};
+use egodrive_sim::geometry::Solid;
+use egodrive_sim::obstacle::ObstacleKind;
+use egodrive_sim::track::Track;
+use egodrive_sim::{TrackLayout, VehicleParams};
+
+const GAPS: [f32; 7] = [10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
+
+fn main() {
+    let track = Track::new(TrackLayout::default());
+    let pose = track.pose(60.0, 0.0);
+    let front = VehicleParams::default().front_overhang;
+    let camera = Camera::new(CameraModel::default());
+    print!("{:<10} {:>6}", "kind", "side");
+    for g in GAPS {
+        print!(" {:>5}", format!("{g:.0} m"));
+    }
+    println!();
+    for kind in [ObstacleKind::Cone, ObstacleKind::Bicycle, ObstacleKind::Car, ObstacleKind::Barricade] {
+        for d in [1usize, 2] {
+            print!("{:<10} {:>6}", format!("{kind:?}"), format!("{}²", 84 / d));
+            for gap in GAPS {
+                let (hl, hw, height) = kind.dimensions();
+                let (x, y) = (pose.x + front + gap + hl, pose.y);
+                let solid = match kind {
+                    ObstacleKind::Cone => Solid::Cylinder { x, y, radius: hw, height },
+                    _ => Solid::Box {
+                        centre: egodrive_sim::Pose { x, y, yaw: pose.yaw },
+                        half_length: hl,
+                        half_width: hw,
+                        height,
+                    },
+                };
+                let mut frame = ClassFrame::default();
+                camera.render(
+                    &pose,
+                    &track,
+                    &[TaggedSolid { solid, class: kind.class() }],
+                    &mut frame,
+                    &mut Vec::new(),
+                );
+                let side = 84 / d;
+                let seen = (0..side * side)
+                    .filter(|k| frame.at((k / side) * d + d / 2, (k % side) * d + d / 2).is_obstacle())
+                    .count();
+                print!(" {seen:>5}");
+            }
+            println!();
+        }
+    }
+}
