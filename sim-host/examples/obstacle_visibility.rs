@@ -9,7 +9,6 @@
 
 use egodrive_shared::CameraModel;
 use egodrive_sim::camera::{Camera, ClassFrame, TaggedSolid};
-use egodrive_sim::geometry::Solid;
 use egodrive_sim::obstacle::ObstacleKind;
 use egodrive_sim::track::Track;
 use egodrive_sim::{TrackLayout, VehicleParams};
@@ -30,17 +29,8 @@ fn main() {
         for d in [1usize, 2] {
             print!("{:<10} {:>6}", format!("{kind:?}"), format!("{}²", 84 / d));
             for gap in GAPS {
-                let (hl, hw, height) = kind.dimensions();
-                let (x, y) = (pose.x + front + gap + hl, pose.y);
-                let solid = match kind {
-                    ObstacleKind::Cone => Solid::Cylinder { x, y, radius: hw, height },
-                    _ => Solid::Box {
-                        centre: egodrive_sim::Pose { x, y, yaw: pose.yaw },
-                        half_length: hl,
-                        half_width: hw,
-                        height,
-                    },
-                };
+                let (hl, _, _) = kind.dimensions();
+                let solid = kind.solid_at(egodrive_sim::Pose { x: pose.x + front + gap + hl, ..pose });
                 let mut frame = ClassFrame::default();
                 camera.render(
                     &pose,

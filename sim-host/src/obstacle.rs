@@ -44,6 +44,15 @@ impl ObstacleKind {
             ObstacleKind::Bicycle => (0.9, 0.35, 1.7),
         }
     }
+
+    /// Its solid standing at `pose` (centre and heading): a cylinder for a cone, else a box.
+    pub fn solid_at(self, pose: Pose) -> Solid {
+        let (hl, hw, h) = self.dimensions();
+        match self {
+            ObstacleKind::Cone => Solid::Cylinder { x: pose.x, y: pose.y, radius: hw, height: h },
+            _ => Solid::Box { centre: pose, half_length: hl, half_width: hw, height: h },
+        }
+    }
 }
 
 /// One obstacle on the track.
@@ -73,11 +82,6 @@ impl Obstacle {
 
     /// Its solid in the world.
     pub fn solid(&self, track: &Track) -> Solid {
-        let pose = self.pose(track);
-        let (hl, hw, h) = self.kind.dimensions();
-        match self.kind {
-            ObstacleKind::Cone => Solid::Cylinder { x: pose.x, y: pose.y, radius: hw, height: h },
-            _ => Solid::Box { centre: pose, half_length: hl, half_width: hw, height: h },
-        }
+        self.kind.solid_at(self.pose(track))
     }
 }

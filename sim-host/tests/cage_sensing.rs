@@ -9,7 +9,6 @@ use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::{CameraModel, Class, EgoState, Observation, SafetyLimits, SafetyReport, SafetyRule};
 use egodrive_shared::{SegmentationImage, TrajectoryConfig};
 use egodrive_sim::camera::{Camera, ClassFrame, TaggedSolid};
-use egodrive_sim::geometry::Solid;
 use egodrive_sim::obstacle::ObstacleKind;
 use egodrive_sim::rng::SplitMix;
 use egodrive_sim::track::Track;
@@ -46,17 +45,9 @@ fn observe(kind: Option<ObstacleKind>, gap: f32, lateral: f32, speed: f32, noise
     let front = VehicleParams::default().front_overhang;
     let mut solids = Vec::new();
     if let Some(kind) = kind {
-        let (hl, hw, height) = kind.dimensions();
-        let (x, y) = (pose.x + front + gap + hl, pose.y + lateral);
-        let solid = match kind {
-            ObstacleKind::Cone => Solid::Cylinder { x, y, radius: hw, height },
-            _ => Solid::Box {
-                centre: egodrive_sim::Pose { x, y, yaw: pose.yaw },
-                half_length: hl,
-                half_width: hw,
-                height,
-            },
-        };
+        let (hl, _, _) = kind.dimensions();
+        let at = egodrive_sim::Pose { x: pose.x + front + gap + hl, y: pose.y + lateral, yaw: pose.yaw };
+        let solid = kind.solid_at(at);
         solids.push(TaggedSolid { solid, class: kind.class() });
     }
     let camera = Camera::new(CameraModel::default());
