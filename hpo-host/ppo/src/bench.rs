@@ -2,17 +2,15 @@
 //! Adam on one minibatch) and whole training runs (environment steps/s, updates included).
 //! `bench/ppo_update.py` measures the same update in PyTorch for comparison.
 
-use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use egodrive_shared::NetworkShape;
-use egodrive_shared::dims::ACTION_DIM;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::TrainConfig;
-use crate::loss::{RatioMode, Targets, ppo_loss};
+use crate::learner::{Learner, Minibatch, StepSettings};
+use crate::loss::RatioMode;
 use crate::model::ActorCritic;
 use crate::trainer::{TrainError, train};
 
@@ -25,6 +23,8 @@ pub struct UpdateThroughput {
     pub hidden: u16,
     /// Minibatch size.
     pub batch: usize,
+    /// Data-parallel shards of each minibatch (threads).
+    pub shards: usize,
     /// Timed minibatch updates (after warm-up).
     pub iterations: usize,
     /// Samples per second through a full update step.
@@ -33,44 +33,45 @@ pub struct UpdateThroughput {
     pub ms_per_minibatch: f64,
 }
 
-/// Times `iterations` minibatch updates of `batch` random samples for `shape` (two warm-up
-/// updates first).
-pub fn update_throughput(shape: &NetworkShape, batch: usize, iterations: usize, seed: u64) -> UpdateThroughput {
+/// Times `iterations` minibatch updates of `batch` random samples for `shape`, each split into
+/// `shards` data-parallel shards (two warm-up updates first).
+pub fn update_throughput(
+    shape: &NetworkShape,
+    batch: usize,
+    shards: usize,
+    iterations: usize,
+    seed: u64,
+) -> UpdateThroughput {
     let device = Device::flex().autodiff();
     device.seed(seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut model = ActorCritic::init(shape, &device);
-    let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
     let side = shape.input_side();
-    let x: Vec<f32> = (0..batch * 3 * side * side).map(|_| rng.random_range(0u8..=255) as f32 / 255.0).collect();
-    let normal = |rng: &mut ChaCha8Rng, n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    let (a, olp) = (normal(&mut rng, batch * ACTION_DIM), normal(&mut rng, batch * ACTION_DIM));
-    let (adv, ret, ov) = (normal(&mut rng, batch), normal(&mut rng, batch), normal(&mut rng, batch));
-    let mut step = |model: ActorCritic| {
-        let images = Tensor::<4>::from_data(TensorData::new(x.clone(), [batch, 3, side, side]), &device);
-        let t = Targets {
-            actions: Tensor::from_data(TensorData::new(a.clone(), [batch, ACTION_DIM]), &device),
-            old_log_prob: Tensor::from_data(TensorData::new(olp.clone(), [batch, ACTION_DIM]), &device),
-            advantages: Tensor::from_data(TensorData::new(adv.clone(), [batch]), &device),
-            returns: Tensor::from_data(TensorData::new(ret.clone(), [batch]), &device),
-            old_values: Tensor::from_data(TensorData::new(ov.clone(), [batch]), &device),
-        };
-        let loss = ppo_loss(model.forward(images), t, 0.2, 1e-3, RatioMode::PerDimension);
-        let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        optim.step(3e-4, model, grads)
+    let mut learner = Learner::new(ActorCritic::init(shape, &device), 1e-8, shards, side, &device);
+    let mut minibatch = Minibatch::with_capacity(batch, side);
+    for _ in 0..batch {
+        let input: Vec<u8> = (0..3 * side * side).map(|_| rng.random_range(0u8..=255)).collect();
+        let mut draw = || -> f32 { rng.random_range(-1.0..1.0) };
+        let (action, log_prob) = (std::array::from_fn(|_| draw()), std::array::from_fn(|_| draw()));
+        minibatch.push(&input, &action, &log_prob, draw(), draw(), draw());
+    }
+    let settings = StepSettings { learning_rate: 3e-4, epsilon: 0.2, beta: 1e-3, ratio: RatioMode::PerDimension };
+    let mut step = || {
+        // The minibatch was built for this learner's input side.
+        let _ = learner.step(&minibatch, settings);
     };
     for _ in 0..2 {
-        model = step(model);
+        step();
     }
     let started = std::time::Instant::now();
     for _ in 0..iterations {
-        model = step(model);
+        step();
     }
     let secs = started.elapsed().as_secs_f64();
     UpdateThroughput {
         input_side: side,
         hidden: shape.actor_hidden[0],
         batch,
+        shards,
         iterations,
         samples_per_second: (batch * iterations) as f64 / secs,
         ms_per_minibatch: secs * 1e3 / iterations as f64,

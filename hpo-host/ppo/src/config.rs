@@ -45,6 +45,11 @@ pub struct PpoConfig {
     /// exploration do the same), which a trajectory replanned at 10 Hz needs before a lateral
     /// perturbation moves the car. Default 0 (ML-Agents: independent draws).
     pub noise_correlation: f32,
+    /// Data-parallel shards of each minibatch, each on its own thread (see `learner`). The
+    /// gradients are summed in shard order, so a run is reproducible for a given value on any
+    /// machine; different values agree to float rounding. Default 2 (the cores of the machines
+    /// the presets are sized for).
+    pub learner_shards: usize,
 }
 
 impl Default for PpoConfig {
@@ -64,6 +69,7 @@ impl Default for PpoConfig {
             ratio: RatioMode::PerDimension,
             adam_epsilon: 1e-8,
             noise_correlation: 0.0,
+            learner_shards: 2,
         }
     }
 }
@@ -282,6 +288,9 @@ impl TrainConfig {
         }
         if !(p.noise_correlation >= 0.0 && p.noise_correlation < 1.0) {
             return bad("ppo.noise_correlation", "must be in [0, 1)");
+        }
+        if p.learner_shards == 0 || p.learner_shards > p.batch_size {
+            return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
         }
         if let Err(e) = self.network.validate() {
             return Err(ConfigError { key: "network", reason: format!("{e:?}") });

@@ -11,6 +11,7 @@
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
 //! - [`model`]: the [`ActorCritic`] in burn, with weight-file import and export;
 //! - [`loss`]: clipped surrogate (per-dimension or joint ratio), clipped value loss, entropy;
+//! - [`learner`]: one minibatch step (forward, loss, backward, Adam), data-parallel over shards;
 //! - [`gae`]: advantages with horizon-cut, time-out and terminal bootstrapping;
 //! - [`buffer`]: per-agent segments and the update buffer;
 //! - [`ipc`]: [`IpcRollout`](ipc::IpcRollout), experience over iceoryx2 from `egodrive-sim serve` and `egodrive-node`;
@@ -27,6 +28,7 @@ pub mod eval;
 pub mod exploration;
 pub mod gae;
 pub mod ipc;
+pub mod learner;
 pub mod loss;
 pub mod metrics;
 pub mod model;

@@ -91,7 +91,14 @@ impl ActorCritic {
         let [b, _, side, _] = images.dims();
         let device = images.device();
         let pixels = images.into_data().try_to_vec::<f32>().unwrap_or_default();
-        let (cols, out) = image_patches(&pixels, b, side);
+        self.forward_pixels(&pixels, b, side, &device)
+    }
+
+    /// [`ActorCritic::forward`] on `batch` CHW images of `side`² pixels in [0, 1] held on the
+    /// host (the images need no gradient, so the learner skips making them a tensor).
+    pub fn forward_pixels(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> ActorCriticOutput {
+        let (b, device) = (batch, device.clone());
+        let (cols, out) = image_patches(pixels, b, side);
         let cols = Tensor::<2>::from_data(
             TensorData::new(cols, [b * out * out, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]),
             &device,

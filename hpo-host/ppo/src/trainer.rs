@@ -9,12 +9,9 @@
 //!   the runtime's safety cage clamps what is executed;
 //! - a final minibatch smaller than half a batch is dropped.
 
-use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::WeightFile;
-use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, SafetyRule};
 use rand::SeedableRng;
@@ -24,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages};
 use crate::config::TrainConfig;
 use crate::exploration::ExplorationNoise;
-use crate::loss::{Targets, ppo_loss};
+use crate::learner::{Learner, Minibatch, StepSettings};
 use crate::model::ActorCritic;
 use crate::rollout::{InProcess, Rollout};
 use crate::schedule::LinearSchedule;
@@ -50,6 +47,9 @@ pub enum TrainError {
     /// The iceoryx2 transport to the simulator and node failed (`--transport ipc`).
     #[error("transport: {0}")]
     Transport(#[from] egodrive_ipc::IpcError),
+    /// A minibatch did not match the network (a bug, reported rather than a panic).
+    #[error("learner: {0}")]
+    Shape(#[from] crate::learner::ShapeError),
     /// A truncated step came without its final observation.
     #[error("a truncated episode of agent {agent} carried no final observation")]
     MissingFinalObservation {
@@ -183,7 +183,6 @@ pub fn train_with(
         }
         model = ActorCritic::from_weight_file(&file, &device);
     }
-    let mut optim = AdamConfig::new().with_epsilon(cfg.ppo.adam_epsilon).init();
     rollout.reset(stream_seed)?;
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
     let p = &cfg.ppo;
@@ -232,7 +231,8 @@ pub fn train_with(
             },
         )
     };
-    let mut policy_bytes = export(&model, start)?;
+    let mut learner = Learner::new(model, p.adam_epsilon, p.learner_shards, side, &device);
+    let mut policy_bytes = export(learner.model(), start)?;
     // Carried across updates: an episode's noise does not restart at an update boundary.
     let mut noise = ExplorationNoise::new(n, p.noise_correlation);
     for update in start..p.max_updates {
@@ -291,6 +291,8 @@ pub fn train_with(
         }
         normalise_advantages(&mut buffer);
         let (lr_now, beta_now, eps_now) = (lr.at(update as u64), beta.at(update as u64), eps.at(update as u64));
+        let settings =
+            StepSettings { learning_rate: lr_now, epsilon: eps_now as f32, beta: beta_now as f32, ratio: p.ratio };
         let mut idx: Vec<usize> = (0..buffer.len()).collect();
         let mut sums = [0.0f32; 5];
         let mut batches = 0.0f32;
@@ -300,29 +302,12 @@ pub fn train_with(
                 if chunk.len() < p.batch_size.div_ceil(2) {
                     continue;
                 }
-                let b = chunk.len();
-                let mut x = Vec::with_capacity(b * 3 * side * side);
-                let (mut a, mut olp) = (Vec::with_capacity(b * ACTION_DIM), Vec::with_capacity(b * ACTION_DIM));
-                let (mut adv, mut ret, mut ov) = (Vec::with_capacity(b), Vec::with_capacity(b), Vec::with_capacity(b));
+                let mut minibatch = Minibatch::with_capacity(chunk.len(), side);
                 for e in chunk.iter().filter_map(|&k| buffer.get(k)) {
-                    x.extend(e.step.input.iter().map(|v| *v as f32 / 255.0));
-                    a.extend(e.step.action);
-                    olp.extend(e.step.log_prob);
-                    adv.push(e.advantage);
-                    ret.push(e.target);
-                    ov.push(e.step.value);
+                    let st = &e.step;
+                    minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
                 }
-                let images = Tensor::<4>::from_data(TensorData::new(x, [b, 3, side, side]), &device);
-                let t = Targets {
-                    actions: Tensor::from_data(TensorData::new(a, [b, ACTION_DIM]), &device),
-                    old_log_prob: Tensor::from_data(TensorData::new(olp, [b, ACTION_DIM]), &device),
-                    advantages: Tensor::from_data(TensorData::new(adv, [b]), &device),
-                    returns: Tensor::from_data(TensorData::new(ret, [b]), &device),
-                    old_values: Tensor::from_data(TensorData::new(ov, [b]), &device),
-                };
-                let loss = ppo_loss(model.forward(images), t, eps_now as f32, beta_now as f32, p.ratio);
-                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                model = optim.step(lr_now, model, grads);
+                let loss = learner.step(&minibatch, settings)?;
                 for (s, v) in
                     sums.iter_mut().zip([loss.policy, loss.value, loss.entropy, loss.approx_kl, loss.clip_fraction])
                 {
@@ -367,7 +352,7 @@ pub fn train_with(
         } else {
             since_best += 1;
         }
-        policy_bytes = export(&model, update + 1)?;
+        policy_bytes = export(learner.model(), update + 1)?;
         let checkpoint = Checkpoint {
             next_update: update + 1,
             env_steps,

@@ -1,0 +1,260 @@
+//! One PPO minibatch step (forward, loss, backward, Adam), data-parallel over shards.
+//!
+//! burn's flex backend runs each operation on one thread, and the shapes of this network are
+//! too small for its gemm to gain from splitting one product (measured: slower with rayon).
+//! So the minibatch is split into a fixed number of shards instead: each shard runs forward,
+//! loss and backward on its own thread, on a fork of the model with its own autodiff graph,
+//! and its loss is weighted by its share of the minibatch, so the summed gradients are the
+//! gradient of the whole minibatch's loss. The gradients are summed in shard order, so a run
+//! is reproducible for a given shard count whatever the machine; different shard counts agree
+//! to float rounding (tested).
+
+use std::ops::Range;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use egodrive_shared::dims::ACTION_DIM;
+
+use crate::loss::{RatioMode, Targets, ppo_loss};
+use crate::model::ActorCritic;
+
+/// One minibatch's samples, as flat row-major host buffers.
+#[derive(Debug, Clone, Default)]
+pub struct Minibatch {
+    /// Network inputs scaled to [0, 1], `[len, 3, side, side]` (CHW per sample).
+    images: Vec<f32>,
+    /// Raw (unclamped) actions taken, `[len, 12]`.
+    actions: Vec<f32>,
+    /// Per-dimension log-probabilities when acting, `[len, 12]`.
+    old_log_prob: Vec<f32>,
+    /// Normalised advantages, `[len]`.
+    advantages: Vec<f32>,
+    /// Value targets (λ-returns), `[len]`.
+    returns: Vec<f32>,
+    /// Values when acting, `[len]`.
+    old_values: Vec<f32>,
+}
+
+/// A minibatch whose images do not match the learner's network input.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("a minibatch of {samples} samples holds {values} image values; the network takes {per_sample} per sample")]
+pub struct ShapeError {
+    /// Samples in the minibatch.
+    pub samples: usize,
+    /// Image values it holds.
+    pub values: usize,
+    /// Image values per sample the network takes (3 × side²).
+    pub per_sample: usize,
+}
+
+impl Minibatch {
+    /// An empty minibatch with room for `samples` samples of `3 × side²` input bytes.
+    pub fn with_capacity(samples: usize, side: usize) -> Self {
+        Self {
+            images: Vec::with_capacity(samples * 3 * side * side),
+            actions: Vec::with_capacity(samples * ACTION_DIM),
+            old_log_prob: Vec::with_capacity(samples * ACTION_DIM),
+            advantages: Vec::with_capacity(samples),
+            returns: Vec::with_capacity(samples),
+            old_values: Vec::with_capacity(samples),
+        }
+    }
+
+    /// Appends one sample: its network input bytes (scaled here to [0, 1]), the raw action
+    /// and its per-dimension log-probabilities, the normalised advantage, the value target and
+    /// the value when acting.
+    pub fn push(
+        &mut self,
+        input: &[u8],
+        action: &[f32; ACTION_DIM],
+        log_prob: &[f32; ACTION_DIM],
+        advantage: f32,
+        target: f32,
+        value: f32,
+    ) {
+        self.images.extend(input.iter().map(|v| *v as f32 / 255.0));
+        self.actions.extend(action);
+        self.old_log_prob.extend(log_prob);
+        self.advantages.push(advantage);
+        self.returns.push(target);
+        self.old_values.push(value);
+    }
+
+    /// Samples in the minibatch.
+    pub fn len(&self) -> usize {
+        self.advantages.len()
+    }
+
+    /// Whether the minibatch holds no sample.
+    pub fn is_empty(&self) -> bool {
+        self.advantages.is_empty()
+    }
+
+    /// The images of samples `rows` (host pixels) and their targets as tensors.
+    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (&[f32], Targets) {
+        let b = rows.len();
+        let px = 3 * side * side;
+        let images = &self.images[rows.start * px..rows.end * px];
+        let slice = |v: &[f32], width: usize| v[rows.start * width..rows.end * width].to_vec();
+        let t = Targets {
+            actions: Tensor::from_data(TensorData::new(slice(&self.actions, ACTION_DIM), [b, ACTION_DIM]), device),
+            old_log_prob: Tensor::from_data(
+                TensorData::new(slice(&self.old_log_prob, ACTION_DIM), [b, ACTION_DIM]),
+                device,
+            ),
+            advantages: Tensor::from_data(TensorData::new(slice(&self.advantages, 1), [b]), device),
+            returns: Tensor::from_data(TensorData::new(slice(&self.returns, 1), [b]), device),
+            old_values: Tensor::from_data(TensorData::new(slice(&self.old_values, 1), [b]), device),
+        };
+        (images, t)
+    }
+}
+
+/// The loss of one minibatch step, by part (means over the minibatch).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepLoss {
+    /// Clipped surrogate loss.
+    pub policy: f32,
+    /// Clipped value loss.
+    pub value: f32,
+    /// Entropy of the Gaussian policy (summed over dimensions).
+    pub entropy: f32,
+    /// Approximate KL(old‖new).
+    pub approx_kl: f32,
+    /// Share of ratios outside [1 − ε, 1 + ε].
+    pub clip_fraction: f32,
+}
+
+/// The schedules' values in force for a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepSettings {
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Clip range ε.
+    pub epsilon: f32,
+    /// Entropy coefficient β.
+    pub beta: f32,
+    /// How the probability ratio is formed.
+    pub ratio: RatioMode,
+}
+
+/// The actor-critic and its Adam state.
+pub struct Learner {
+    model: ActorCritic,
+    optim: ModuleOptimizer,
+    shards: usize,
+    side: usize,
+    device: Device,
+}
+
+impl Learner {
+    /// A learner for `model` (on an autodiff `device`), with Adam's `adam_epsilon`, splitting
+    /// each minibatch into `shards` (at least 1) shards of consecutive samples.
+    pub fn new(model: ActorCritic, adam_epsilon: f32, shards: usize, side: usize, device: &Device) -> Self {
+        let optim = AdamConfig::new().with_epsilon(adam_epsilon).init();
+        Self { model, optim, shards: shards.max(1), side, device: device.clone() }
+    }
+
+    /// The current model.
+    pub fn model(&self) -> &ActorCritic {
+        &self.model
+    }
+
+    /// One Adam step on the gradient of `batch`'s loss; returns the loss by part. An empty
+    /// minibatch changes nothing.
+    pub fn step(&mut self, batch: &Minibatch, s: StepSettings) -> Result<StepLoss, ShapeError> {
+        let (grads, loss) = self.gradients(batch, s)?;
+        if !batch.is_empty() {
+            let model = self.model.clone();
+            self.model = self.optim.step(s.learning_rate, model, grads);
+        }
+        Ok(loss)
+    }
+
+    /// The gradient of `batch`'s loss with respect to every parameter of the current model,
+    /// summed over the shards in shard order, and the loss by part.
+    pub fn gradients(&self, batch: &Minibatch, s: StepSettings) -> Result<(GradientsParams, StepLoss), ShapeError> {
+        let n = batch.len();
+        let per_sample = 3 * self.side * self.side;
+        if batch.images.len() != n * per_sample {
+            return Err(ShapeError { samples: n, values: batch.images.len(), per_sample });
+        }
+        if n == 0 {
+            return Ok((GradientsParams::new(), StepLoss::default()));
+        }
+        let ranges = shard_ranges(n, self.shards);
+        let (side, device) = (self.side, &self.device);
+        let shard = |model: ActorCritic, rows: Range<usize>| -> (GradientsParams, StepLoss) {
+            let (b, weight) = (rows.len(), rows.len() as f32 / n as f32);
+            // Its own autodiff graph, so shards do not contend for one graph's lock.
+            let model = model.fork(device);
+            let (images, t) = batch.shard(rows, side, device);
+            let loss = ppo_loss(model.forward_pixels(images, b, side, device), t, s.epsilon, s.beta, s.ratio);
+            // Weighted by its share: the shards' gradients sum to the whole minibatch's.
+            let grads = GradientsParams::from_grads(loss.total.mul_scalar(weight).backward(), &model);
+            let parts = StepLoss {
+                policy: loss.policy * weight,
+                value: loss.value * weight,
+                entropy: loss.entropy * weight,
+                approx_kl: loss.approx_kl * weight,
+                clip_fraction: loss.clip_fraction * weight,
+            };
+            (grads, parts)
+        };
+        let results: Vec<(GradientsParams, StepLoss)> = match ranges.split_first() {
+            None => vec![],
+            Some((first, [])) => vec![shard(self.model.clone(), first.clone())],
+            Some((first, rest)) => std::thread::scope(|scope| {
+                let handles: Vec<_> = rest
+                    .iter()
+                    .map(|r| {
+                        let (model, r) = (self.model.clone(), r.clone());
+                        scope.spawn(move || shard(model, r))
+                    })
+                    .collect();
+                let mut all = vec![shard(self.model.clone(), first.clone())];
+                // A panicking shard is a bug in burn or here, not bad input: re-raise it.
+                all.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
+                all
+            }),
+        };
+        let mut sum = GradientsAccumulator::<ActorCritic>::new();
+        let mut loss = StepLoss::default();
+        for (grads, parts) in results {
+            sum.accumulate(&self.model, grads);
+            loss.policy += parts.policy;
+            loss.value += parts.value;
+            loss.entropy += parts.entropy;
+            loss.approx_kl += parts.approx_kl;
+            loss.clip_fraction += parts.clip_fraction;
+        }
+        Ok((sum.grads(), loss))
+    }
+}
+
+/// `n` samples split into at most `shards` consecutive, non-empty ranges of near-equal size.
+fn shard_ranges(n: usize, shards: usize) -> Vec<Range<usize>> {
+    let k = shards.clamp(1, n.max(1));
+    (0..k).map(|i| (i * n / k)..((i + 1) * n / k)).filter(|r| !r.is_empty()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_cover_the_minibatch_once_in_order() {
+        for (n, k) in [(256, 2), (255, 2), (10, 3), (3, 8), (1, 1), (7, 1)] {
+            let r = shard_ranges(n, k);
+            assert_eq!(r.first().map(|r| r.start), Some(0));
+            assert_eq!(r.last().map(|r| r.end), Some(n));
+            assert!(r.windows(2).all(|w| w[0].end == w[1].start));
+            assert!(r.iter().all(|r| !r.is_empty()));
+            assert!(r.len() <= k);
+            let (min, max) = (r.iter().map(|r| r.len()).min(), r.iter().map(|r| r.len()).max());
+            assert!(max.unwrap_or(0) - min.unwrap_or(0) <= 1, "{n} in {k}: {r:?}");
+        }
+    }
+}

@@ -1,0 +1,144 @@
+//! The data-parallel learner: a minibatch split into shards on their own threads must give
+//! the gradient and the loss of the whole minibatch through burn's plain autodiff.
+
+#[path = "../../../runtime/tests/support/mod.rs"]
+mod support;
+
+use burn::optim::{GradientsParams, SgdConfig};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use egodrive_ppo::ActorCritic;
+use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
+use egodrive_ppo::loss::{RatioMode, Targets, ppo_loss};
+use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+use egodrive_shared::{NetworkShape, WeightFile};
+
+/// Deterministic values in (−1, 1).
+fn noise(n: usize, k: f32) -> Vec<f32> {
+    (0..n).map(|i| ((i as f32 * 0.37 + k).sin() * 43.7).fract()).collect()
+}
+
+#[test]
+fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
+    let device = Device::flex().autodiff();
+    device.seed(11);
+    let shape: NetworkShape = support::SMALL;
+    let side = shape.input_side();
+    let b = 10;
+    let px = 3 * side * side;
+    let bytes: Vec<u8> = noise(b * px, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
+    let (actions, logp) = (noise(b * 12, 1.0), noise(b * 12, 2.0));
+    let (adv, ret, val) = (noise(b, 3.0), noise(b, 4.0), noise(b, 5.0));
+    let mut batch = Minibatch::with_capacity(b, side);
+    for i in 0..b {
+        let a: [f32; 12] = actions[i * 12..(i + 1) * 12].try_into().unwrap();
+        let l: [f32; 12] = logp[i * 12..(i + 1) * 12].try_into().unwrap();
+        batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], ret[i], val[i]);
+    }
+    let settings = StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::PerDimension };
+    let model = ActorCritic::init(&shape, &device);
+    let export =
+        |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    // Plain SGD of learning rate 1 turns gradients into weight differences we can compare.
+    let sgd = |grads: GradientsParams| export(&SgdConfig::new().init().step(1.0, model.clone(), grads));
+
+    // The oracle: the whole minibatch through burn's autodiff in one graph.
+    let images: Vec<f32> = bytes.iter().map(|v| *v as f32 / 255.0).collect();
+    let t = Targets {
+        actions: Tensor::from_data(TensorData::new(actions.clone(), [b, 12]), &device),
+        old_log_prob: Tensor::from_data(TensorData::new(logp.clone(), [b, 12]), &device),
+        advantages: Tensor::from_data(TensorData::new(adv.clone(), [b]), &device),
+        returns: Tensor::from_data(TensorData::new(ret.clone(), [b]), &device),
+        old_values: Tensor::from_data(TensorData::new(val.clone(), [b]), &device),
+    };
+    let x = Tensor::<4>::from_data(TensorData::new(images, [b, 3, side, side]), &device);
+    let whole = ppo_loss(model.forward(x), t, settings.epsilon, settings.beta, settings.ratio);
+    let whole_parts = [whole.policy, whole.value, whole.entropy, whole.approx_kl, whole.clip_fraction];
+    let oracle = sgd(GradientsParams::from_grads(whole.total.backward(), &model));
+    let before = export(&model);
+    let (w0, wo) = (WeightFile::parse(&before).unwrap(), WeightFile::parse(&oracle).unwrap());
+
+    for shards in [1, 2, 3, 4] {
+        let learner = Learner::new(model.clone(), 1e-8, shards, side, &device);
+        let (grads, loss) = learner.gradients(&batch, settings).unwrap();
+        let parts = [loss.policy, loss.value, loss.entropy, loss.approx_kl, loss.clip_fraction];
+        for (p, w) in parts.iter().zip(whole_parts) {
+            assert!((p - w).abs() <= 1e-5 * w.abs().max(1.0), "{shards} shards: loss part {p} vs {w}");
+        }
+        let stepped = sgd(grads);
+        let ws = WeightFile::parse(&stepped).unwrap();
+        for kind in shape.tensors().map(|t| t.kind) {
+            let grad = |w: &WeightFile<'_>| -> Vec<f32> {
+                w0.tensor(kind).iter().zip(w.tensor(kind)).map(|(a, b)| a - b).collect()
+            };
+            let (gs, go) = (grad(&ws), grad(&wo));
+            let scale = go.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+            let worst = gs.iter().zip(&go).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(worst <= 1e-4 * scale.max(1e-6), "{shards} shards, {kind:?}: {worst:e} against {scale:e}");
+        }
+        // The same shard count again: the same bits (gradients summed in shard order).
+        let (again, _) = learner.gradients(&batch, settings).unwrap();
+        assert_eq!(sgd(again).as_bytes(), stepped.as_bytes(), "{shards} shards twice");
+    }
+}
+
+#[test]
+fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
+    let device = Device::flex().autodiff();
+    let shape: NetworkShape = support::SMALL;
+    let side = shape.input_side();
+    let mut learner = Learner::new(ActorCritic::init(&shape, &device), 1e-8, 2, side, &device);
+    let mut batch = Minibatch::with_capacity(2, side);
+    for _ in 0..2 {
+        batch.push(&vec![7u8; 3 * side * side - 1], &[0.0; 12], &[0.0; 12], 1.0, 1.0, 0.0);
+    }
+    let before = learner.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap();
+    let settings = StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::Joint };
+    let err = learner.step(&batch, settings).unwrap_err();
+    assert_eq!(err.samples, 2);
+    assert!(err.to_string().contains("image values"), "{err}");
+    let after = learner.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap();
+    assert_eq!(before, after, "a refused minibatch must leave the weights alone");
+}
+
+/// Adam steps on the quick preset's network with one shard and with two: rounding apart, the
+/// same trajectory (so a shard count is a speed setting, not a change of algorithm).
+#[test]
+fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
+    let device = Device::flex().autodiff();
+    device.seed(3);
+    let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick).network;
+    let side = shape.input_side();
+    let (b, px) = (256, 3 * side * side);
+    let bytes: Vec<u8> = noise(b * px, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
+    let (actions, logp) = (noise(b * 12, 1.0), noise(b * 12, 2.0));
+    let (adv, ret, val) = (noise(b, 3.0), noise(b, 4.0), noise(b, 5.0));
+    let mut batch = Minibatch::with_capacity(b, side);
+    for i in 0..b {
+        let a: [f32; 12] = std::array::from_fn(|j| actions[i * 12 + j]);
+        // Old log-probs near the fresh policy's, so the ratios are not all clipped.
+        let l: [f32; 12] = std::array::from_fn(|j| logp[i * 12 + j] - 2.0);
+        batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], ret[i], val[i]);
+    }
+    let settings = StepSettings { learning_rate: 3e-4, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::PerDimension };
+    let model = ActorCritic::init(&shape, &device);
+    let mut learners: Vec<Learner> = [1, 2].map(|k| Learner::new(model.clone(), 1e-8, k, side, &device)).into();
+    let weights =
+        |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    let start = weights(&learners[0]);
+    for _ in 0..20 {
+        for l in &mut learners {
+            l.step(&batch, settings).unwrap();
+        }
+    }
+    let (w1, w2) = (weights(&learners[0]), weights(&learners[1]));
+    let (f0, f1, f2) =
+        (WeightFile::parse(&start).unwrap(), WeightFile::parse(&w1).unwrap(), WeightFile::parse(&w2).unwrap());
+    for kind in shape.tensors().map(|t| t.kind) {
+        let moved = f0.tensor(kind).iter().zip(f1.tensor(kind)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let apart = f1.tensor(kind).iter().zip(f2.tensor(kind)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        // Adam moves every tensor by about lr per step: 20 steps ≈ 6e-3.
+        assert!(moved > 1e-3, "{kind:?} moved only {moved:e}");
+        assert!(apart <= 1e-5, "{kind:?}: one and two shards {apart:e} apart after 20 steps");
+    }
+}
