@@ -13,5 +13,6 @@ for preset in quick paper; do
   if [ "$preset" = quick ]; then side=42; hidden=64; else side=84; hidden=256; fi
   echo "== $preset (${side}x${side}, ${hidden}-unit heads, minibatch 256)"
   "$BIN" bench ppo --preset "$preset" --iterations "$ITER" --updates "${UPDATES:-3}"
+  "$BIN" bench ppo --preset "$preset" --iterations "$ITER" --updates "${UPDATES:-3}" --shards 2
   "$PYTHON" bench/ppo_update.py --side "$side" --hidden "$hidden" --iterations "$ITER" --threads "${THREADS:-2}"
 done

@@ -47,8 +47,9 @@ pub struct PpoConfig {
     pub noise_correlation: f32,
     /// Data-parallel shards of each minibatch, each on its own thread (see `learner`). The
     /// gradients are summed in shard order, so a run is reproducible for a given value on any
-    /// machine; different values agree to float rounding. Default 2 (the cores of the machines
-    /// the presets are sized for).
+    /// machine; different values agree to float rounding per step. Default 1: 2 makes the
+    /// update 1.8x faster on 2 cores, but quick runs with 2 ended lower on 4 of training seeds
+    /// 1-5 (mean held-out return 161 against 177), which is not explained yet (README).
     pub learner_shards: usize,
 }
 
@@ -69,7 +70,7 @@ impl Default for PpoConfig {
             ratio: RatioMode::PerDimension,
             adam_epsilon: 1e-8,
             noise_correlation: 0.0,
-            learner_shards: 2,
+            learner_shards: 1,
         }
     }
 }

@@ -69,7 +69,8 @@ pub struct BenchPpoArgs {
     /// Minibatch size of the update probe.
     #[arg(long, default_value_t = 256)]
     batch: usize,
-    /// Data-parallel shards (threads) of each minibatch; default: the preset's `ppo.learner_shards`.
+    /// Data-parallel shards (threads) of each minibatch, in the update and the training probe;
+    /// default: the preset's `ppo.learner_shards`.
     #[arg(long)]
     shards: Option<usize>,
     /// Timed minibatch updates.
@@ -82,11 +83,13 @@ pub struct BenchPpoArgs {
 
 /// Runs `bench ppo`, printing JSON.
 pub fn bench_ppo(a: BenchPpoArgs) -> Result<ExitCode> {
-    let cfg = egodrive_ppo::TrainConfig::preset(a.preset.parse()?);
+    let mut cfg = egodrive_ppo::TrainConfig::preset(a.preset.parse()?);
     let shards = a.shards.unwrap_or(cfg.ppo.learner_shards);
     if shards == 0 || shards > a.batch {
         anyhow::bail!("--shards must be between 1 and --batch ({}), not {shards}", a.batch);
     }
+    // The end-to-end probe trains with the same shard count.
+    cfg.ppo.learner_shards = shards;
     let update = egodrive_ppo::bench::update_throughput(&cfg.network, a.batch, shards, a.iterations, cfg.seed);
     let training = if a.updates > 0 { Some(egodrive_ppo::bench::training_throughput(&cfg, a.updates)?) } else { None };
     let out = serde_json::json!({ "preset": a.preset, "update": update, "training": training });
