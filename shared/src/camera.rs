@@ -79,9 +79,15 @@ impl CameraModel {
 
     /// Unit direction (ego frame) of the ray through the centre of pixel (`row`, `col`).
     pub fn pixel_ray(&self, row: usize, col: usize) -> [f32; 3] {
+        self.ray_through(row as f32 + 0.5, col as f32 + 0.5)
+    }
+
+    /// Unit direction (ego frame) of the ray through image point (`row`, `col`), continuous
+    /// (pixel (r, c) covers [r, r+1) × [c, c+1)).
+    pub fn ray_through(&self, row: f32, col: f32) -> [f32; 3] {
         let f = self.focal_px();
-        let u = (col as f32 + 0.5 - IMAGE_WIDTH as f32 * 0.5) / f; // right
-        let v = (IMAGE_HEIGHT as f32 * 0.5 - (row as f32 + 0.5)) / f; // up
+        let u = (col - IMAGE_WIDTH as f32 * 0.5) / f; // right
+        let v = (IMAGE_HEIGHT as f32 * 0.5 - row) / f; // up
         let (sp, cp) = (libm::sinf(self.pitch), libm::cosf(self.pitch));
         // forward + v·up + u·right, in the ego frame.
         let d = [cp + v * sp, -u, -sp + v * cp];

@@ -70,6 +70,11 @@ pub struct Camera {
     ground: Vec<(f32, f32, f32)>,
     /// First row whose pixels all see the ground.
     first_ground_row: usize,
+    /// Extra rays per pixel for solids (an n×n grid inside each pixel, pixel-major;
+    /// empty when solids are tested by the centre ray alone).
+    sub_rays: Vec<[f32; 3]>,
+    /// Rays per pixel in `sub_rays`.
+    sub_per_pixel: usize,
 }
 
 impl Camera {
@@ -101,7 +106,39 @@ impl Camera {
         let first_ground_row = (0..IMAGE_HEIGHT)
             .find(|r| (0..IMAGE_WIDTH).all(|c| ground_depth[r * IMAGE_WIDTH + c].is_finite()))
             .unwrap_or(IMAGE_HEIGHT);
-        Self { model, rays, ground_depth, ground, first_ground_row }
+        Self { model, rays, ground_depth, ground, first_ground_row, sub_rays: Vec::new(), sub_per_pixel: 0 }
+    }
+
+    /// The same camera, labelling a pixel with a solid when the solid covers any of an
+    /// `n`×`n` grid of points inside it (or its centre), not only when it covers the centre.
+    ///
+    /// Why: with the centre ray alone, a cone 20 m ahead in the lane centre (0.9 px wide)
+    /// falls between the two middle columns' centres and is not in the image at all; a
+    /// segmentation camera that drops a small object it can resolve hides exactly what the
+    /// policy must steer round. `n` ≤ 1 keeps the centre ray only.
+    pub fn with_supersampling(mut self, n: u32) -> Self {
+        let n = n as usize;
+        self.sub_rays.clear();
+        self.sub_per_pixel = if n > 1 { n * n } else { 0 };
+        if n > 1 {
+            self.sub_rays.reserve(PIXELS * n * n);
+            for row in 0..IMAGE_HEIGHT {
+                for col in 0..IMAGE_WIDTH {
+                    for sy in 0..n {
+                        for sx in 0..n {
+                            let at = |k: usize| (k as f32 + 0.5) / n as f32;
+                            self.sub_rays.push(self.model.ray_through(row as f32 + at(sy), col as f32 + at(sx)));
+                        }
+                    }
+                }
+            }
+        }
+        self
+    }
+
+    /// Sub-samples per pixel side (1: centre ray only).
+    pub fn supersampling(&self) -> u32 {
+        (self.sub_per_pixel as f64).sqrt().round().max(1.0) as u32
     }
 
     /// The camera model.
@@ -149,7 +186,11 @@ impl Camera {
             for row in r0..r1 {
                 for col in c0..c1 {
                     let i = row * IMAGE_WIDTH + col;
-                    if let Some(t) = local.ray_hit(origin, self.rays[i])
+                    let centre = local.ray_hit(origin, self.rays[i]);
+                    let sub = self.sub_rays.get(i * self.sub_per_pixel..(i + 1) * self.sub_per_pixel).unwrap_or(&[]);
+                    // The nearest hit among the centre and the sub-sample rays.
+                    let hit = sub.iter().filter_map(|d| local.ray_hit(origin, *d)).chain(centre).min_by(f32::total_cmp);
+                    if let Some(t) = hit
                         && t < depth[i]
                     {
                         depth[i] = t;

@@ -43,6 +43,11 @@ pub struct SimConfig {
     /// timeout, evaluation counts such episodes (`stall_rate`) and training sees them as
     /// failures.
     pub stall_timeout: f32,
+    /// Camera sub-samples per pixel side for obstacles, in [1, 4]: 1 labels a pixel by
+    /// what its centre ray hits; n > 1 also casts an n×n grid of rays inside the pixel and
+    /// labels it with the nearest obstacle any of them hits, so an obstacle narrower than a
+    /// pixel still shows ([`crate::camera::Camera::with_supersampling`]). Default 1.
+    pub obstacle_supersampling: u32,
     /// Share of camera pixels mislabelled by perception noise, in [0, 0.5]. Default 0.05.
     pub noise_rate: f32,
     /// Share of the noise placed on class-boundary pixels, in [0, 1]. Default 0.85.
@@ -75,6 +80,7 @@ impl Default for SimConfig {
             max_episode_steps: 2000,
             initial_speed: 8.0,
             stall_timeout: 0.0,
+            obstacle_supersampling: 1,
             noise_rate: 0.05,
             noise_boundary_share: 0.85,
             track: TrackLayout::default(),
@@ -451,6 +457,7 @@ impl SimConfig {
         }
         non_negative("initial_speed", self.initial_speed)?;
         non_negative("stall_timeout", self.stall_timeout)?;
+        within("obstacle_supersampling", self.obstacle_supersampling as f32, 1.0, 4.0)?;
         within("noise_rate", self.noise_rate, 0.0, 0.5)?;
         within("noise_boundary_share", self.noise_boundary_share, 0.0, 1.0)?;
         self.validate_track()?;
@@ -601,6 +608,12 @@ mod tests {
         let bad = SimConfig { noise_rate: 0.7, ..SimConfig::default() };
         let err = bad.validate().unwrap_err();
         assert_eq!((err.key, err.rule), ("noise_rate", Rule::OutOfRange { lo: 0.0, hi: 0.5 }));
+
+        for n in [0, 5] {
+            let bad = SimConfig { obstacle_supersampling: n, ..SimConfig::default() };
+            let err = bad.validate().unwrap_err();
+            assert_eq!((err.key, err.rule), ("obstacle_supersampling", Rule::OutOfRange { lo: 1.0, hi: 4.0 }));
+        }
 
         let mut bad = SimConfig::default();
         bad.track.lanes = 2;

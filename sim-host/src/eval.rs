@@ -28,6 +28,9 @@ pub struct EpisodeRecord {
     pub rejections: u32,
     /// Full laps completed in the episode.
     pub laps: u32,
+    /// Distance driven along the track in the episode, m (net progress; a lap is the
+    /// track's length). Shows how far short of a lap an episode ended.
+    pub distance: f32,
     /// Mean disturbance rating D ∈ [0, 10] of the episode's decisions (comfort; 0 is best).
     pub mean_disturbance: f32,
 }
@@ -66,6 +69,14 @@ impl EvalSummary {
             return 0.0;
         }
         self.episodes.iter().map(|e| e.total_return).sum::<f32>() / self.episodes.len() as f32
+    }
+
+    /// Mean distance driven along the track per episode, m.
+    pub fn mean_distance(&self) -> f32 {
+        if self.episodes.is_empty() {
+            return 0.0;
+        }
+        self.episodes.iter().map(|e| e.distance).sum::<f32>() / self.episodes.len() as f32
     }
 
     /// Share of decisions whose trajectory the controller rejected.
@@ -115,6 +126,7 @@ pub fn evaluate_to(
         let mut done = vec![false; n];
         let mut lap_step: Vec<Option<u32>> = vec![None; n];
         let mut disturbance = vec![0.0f64; n];
+        let mut distance = vec![0.0f64; n];
         while done.iter().any(|d| !d) {
             let commands = driver.commands(env);
             let steps = env.step(&commands)?;
@@ -123,6 +135,7 @@ pub fn evaluate_to(
                     continue;
                 }
                 disturbance[i] += step.disturbance as f64;
+                distance[i] += step.progress as f64;
                 let clean = !step.collided && !step.off_road;
                 if lap_step[i].is_none() && step.laps_completed >= 1 && clean {
                     lap_step[i] = Some(step.episode_steps);
@@ -141,6 +154,7 @@ pub fn evaluate_to(
                         stalled: step.stalled,
                         rejections: step.episode_rejections,
                         laps: step.laps_completed,
+                        distance: distance[i] as f32,
                         mean_disturbance: (disturbance[i] / step.episode_steps.max(1) as f64) as f32,
                     });
                 }

@@ -230,19 +230,29 @@ fn eval(mut config: SimConfig, seeds: u64, kind: DriverKind) -> Result<()> {
     let summary = evaluate(&mut env, driver.as_mut(), &seeds)?;
     println!(
         "episodes {}: lap completed without collision {:.1}%, collisions {:.1}%, off road {:.1}%, \
-         stalled {:.1}%, rejected {:.1}% of trajectories, mean return {:.2}",
+         stalled {:.1}%, rejected {:.1}% of trajectories, mean return {:.2}, mean distance {:.0} m",
         summary.episodes.len(),
         100.0 * summary.lap_completion_rate(),
         100.0 * summary.collision_rate(),
         100.0 * summary.off_road_rate(),
         100.0 * summary.stall_rate(),
         100.0 * summary.rejection_rate(),
-        summary.mean_return()
+        summary.mean_return(),
+        summary.mean_distance()
     );
     for e in &summary.episodes {
         println!(
-            "  seed {} agent {}: {} steps, return {:.1}, lap at {:?}, collided {}, off road {}, stalled {}, rejections {}",
-            e.seed, e.agent, e.steps, e.total_return, e.lap_step, e.collided, e.off_road, e.stalled, e.rejections
+            "  seed {} agent {}: {} steps, {:.0} m, return {:.1}, lap at {:?}, collided {}, off road {}, stalled {}, rejections {}",
+            e.seed,
+            e.agent,
+            e.steps,
+            e.distance,
+            e.total_return,
+            e.lap_step,
+            e.collided,
+            e.off_road,
+            e.stalled,
+            e.rejections
         );
     }
     Ok(())

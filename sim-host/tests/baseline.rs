@@ -1,6 +1,7 @@
 //! The scripted baseline proves the world drivable; uniform random actions do not drive.
 //! Full-episode figures over more seeds: `egodrive-sim eval --seeds 20 [--driver random]`.
 
+use egodrive_sim::drivers::BaselineConfig;
 use egodrive_sim::eval::{EvalSummary, Horizon, evaluate_to};
 use egodrive_sim::{BaselineDriver, RandomDriver, SimConfig, VecEnv};
 
@@ -29,6 +30,15 @@ fn the_baseline_completes_a_lap_without_collision_in_95_percent_of_20_seeded_epi
     assert_eq!(summary.episodes.len(), 20);
     assert!(summary.lap_completion_rate() >= 0.95, "{:#?}", summary.episodes);
     assert!(summary.mean_return() > 50.0);
+    // The distance driven agrees with the lap count: a lap is the track's length.
+    let lap = egodrive_sim::track::Track::new(egodrive_sim::TrackLayout::default()).lap_length();
+    for e in &summary.episodes {
+        let laps = (e.distance / lap).floor() as u32;
+        assert_eq!(laps, e.laps, "{e:?}");
+        if e.lap_step.is_some() {
+            assert!(e.distance >= lap && e.distance < lap + 30.0, "{e:?}");
+        }
+    }
 }
 
 #[test]
@@ -40,4 +50,22 @@ fn uniform_random_actions_almost_never_complete_a_lap() {
     assert_eq!(summary.episodes.len(), 5);
     assert_eq!(summary.lap_completion_rate(), 0.0);
     assert!(summary.mean_return() < 0.0);
+}
+
+#[test]
+fn a_baseline_that_sees_only_15_m_ahead_runs_into_what_it_sees_too_late() {
+    let config = SimConfig { max_episode_steps: 600, ..SimConfig::default() };
+    let seeds = [0, 1];
+    let run = |sight: f32| {
+        let mut env = VecEnv::new(config.clone()).unwrap();
+        let tuning = BaselineConfig { sight, ..BaselineConfig::default() };
+        evaluate_to(&mut env, &mut BaselineDriver::new(tuning), &seeds, Horizon::FullEpisode).unwrap()
+    };
+    let (full, short) = (run(f32::INFINITY), run(15.0));
+    report("baseline, unlimited sight", &full);
+    report("baseline, 15 m sight", &short);
+    // At 18 m/s, 15 m is under a second: too late to stop or to change lanes.
+    assert_eq!(full.collision_rate(), 0.0);
+    assert!(short.collision_rate() >= 0.5, "{:#?}", short.episodes);
+    assert!(short.mean_distance() < full.mean_distance());
 }

@@ -122,3 +122,73 @@ fn a_cone_hides_the_road_behind_it_but_not_the_sky_above() {
     let above = model.project(8.0, 0.0, 1.5).unwrap();
     assert_ne!(frame.at(above.row as usize, above.col as usize), Class::Cone);
 }
+
+/// Renders `solids` from the straight pose with `n`×`n` sub-samples per pixel.
+fn render_supersampled(solids: &[TaggedSolid], n: u32) -> ClassFrame {
+    let track = Track::new(TrackLayout::default());
+    let sut = Camera::new(CameraModel::default()).with_supersampling(n);
+    let mut frame = ClassFrame::default();
+    sut.render(&straight_pose(&track), &track, solids, &mut frame, &mut Vec::new());
+    frame
+}
+
+#[test]
+fn supersampling_shows_a_cone_that_falls_between_pixel_centres() {
+    let track = Track::new(TrackLayout::default());
+    let ego = straight_pose(&track);
+    // Dead ahead, 24 m from the lens: 0.5 m wide is 0.88 px, centred on the boundary
+    // between the two middle columns, so neither column's centre ray meets it.
+    let lens = CameraModel::default().forward_offset;
+    let (wx, wy) = ego.to_world(lens + 24.0, 0.0);
+    let cone = TaggedSolid { solid: Solid::Cylinder { x: wx, y: wy, radius: 0.25, height: 0.75 }, class: Class::Cone };
+    assert_eq!(render_supersampled(&[cone], 1).count(Class::Cone), 0);
+    let frame = render_supersampled(&[cone], 2);
+    let seen: Vec<(usize, usize)> = (0..IMAGE_HEIGHT * IMAGE_WIDTH)
+        .filter(|k| frame.classes[*k] == Class::Cone)
+        .map(|k| (k / IMAGE_WIDTH, k % IMAGE_WIDTH))
+        .collect();
+    // Both middle columns, and only where the cone projects.
+    assert!(seen.iter().any(|p| p.1 == IMAGE_WIDTH / 2 - 1) && seen.iter().any(|p| p.1 == IMAGE_WIDTH / 2), "{seen:?}");
+    let model = CameraModel::default();
+    let (top, bottom) =
+        (model.project(lens + 24.0, 0.0, 0.75).unwrap(), model.project(lens + 23.75, 0.0, 0.0).unwrap());
+    for (row, col) in &seen {
+        assert!(col.abs_diff(IMAGE_WIDTH / 2) <= 1, "col {col}");
+        assert!(*row as f32 >= top.row.floor() - 1.0 && *row as f32 <= bottom.row.ceil(), "row {row}");
+    }
+}
+
+#[test]
+fn supersampling_only_adds_obstacle_pixels_and_keeps_the_ground() {
+    let track = Track::new(TrackLayout::default());
+    let ego = straight_pose(&track);
+    let solids: Vec<TaggedSolid> = [(12.0, 0.0), (30.0, 3.5), (45.0, -3.5), (70.0, 1.0)]
+        .iter()
+        .enumerate()
+        .map(|(k, (x, y))| {
+            let (wx, wy) = ego.to_world(*x, *y);
+            let solid = if k % 2 == 0 {
+                Solid::Cylinder { x: wx, y: wy, radius: 0.25, height: 0.75 }
+            } else {
+                Solid::Box {
+                    centre: Pose { x: wx, y: wy, yaw: ego.yaw },
+                    half_length: 2.2,
+                    half_width: 0.9,
+                    height: 1.5,
+                }
+            };
+            TaggedSolid { solid, class: if k % 2 == 0 { Class::Cone } else { Class::Car } }
+        })
+        .collect();
+    let (centre, fine) = (render_supersampled(&solids, 1), render_supersampled(&solids, 2));
+    let mut added = 0;
+    for (a, b) in centre.classes.iter().zip(&fine.classes) {
+        if a.is_obstacle() {
+            assert!(b.is_obstacle(), "an obstacle pixel of the centre-ray image is kept");
+        } else if a != b {
+            assert!(b.is_obstacle(), "only obstacles are added: {a:?} became {b:?}");
+            added += 1;
+        }
+    }
+    assert!(added > 0, "the sub-samples reach past the centre rays at the edges");
+}

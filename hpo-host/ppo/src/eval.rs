@@ -31,6 +31,9 @@ pub struct PolicyEvaluation {
     pub std_return: f32,
     /// Mean full laps completed per episode.
     pub mean_laps: f32,
+    /// Mean distance driven along the track per episode, m (a lap of the default track is
+    /// 1,228 m).
+    pub mean_distance: f32,
     /// Share of episodes that completed at least one lap without collision or off-road.
     pub lap_completion_rate: f32,
     /// Share of episodes that ended in a collision.
@@ -60,6 +63,7 @@ impl PolicyEvaluation {
             mean_return: mr,
             std_return: mean(&|r| (r.total_return - mr).powi(2)).sqrt(),
             mean_laps: mean(&|r| r.laps as f32),
+            mean_distance: summary.mean_distance(),
             lap_completion_rate: summary.lap_completion_rate(),
             collision_rate: summary.collision_rate(),
             off_road_rate: summary.off_road_rate(),

@@ -44,6 +44,11 @@ pub struct BaselineConfig {
     /// Whether it sees obstacles and other cars. Default true; `false` makes a blind lane
     /// keeper (for collision tests and demonstrations).
     pub avoid_obstacles: bool,
+    /// How far ahead of its front it knows of obstacles and cars, m. Default infinite (its
+    /// path check looks 150 m ahead). A finite sight makes it a yardstick for a driver that
+    /// sees only as far as a camera resolves obstacles (`examples/sight_limited_baseline.rs`);
+    /// what is beside and behind it stays known, so the yardstick is an optimistic one.
+    pub sight: f32,
 }
 
 impl Default for BaselineConfig {
@@ -58,6 +63,7 @@ impl Default for BaselineConfig {
             comfort_decel: 0.6,
             lateral_use: 0.85,
             avoid_obstacles: true,
+            sight: f32::INFINITY,
         }
     }
 }
@@ -110,7 +116,7 @@ impl BaselineDriver {
                 return;
             }
             let gap = track.delta_s(me.frenet.s, s) - half_len - half_body;
-            if gap > -behind && best.is_none_or(|b| gap < b.gap) {
+            if gap > -behind && gap <= self.config.sight && best.is_none_or(|b| gap < b.gap) {
                 best = Some(Blocker { gap, speed });
             }
         };
@@ -139,7 +145,7 @@ impl BaselineDriver {
         let mut best: Option<Blocker> = None;
         let mut consider = |s: f32, d: f32, half_len: f32, half_wid: f32, speed: f32| {
             let x = track.delta_s(me.frenet.s, s);
-            if !(x > -(half_len + half_body) && x < 150.0) {
+            if !(x > -(half_len + half_body) && x < 150.0 && x - half_len - half_body <= self.config.sight) {
                 return;
             }
             // Offsets the body sweeps while passing it.

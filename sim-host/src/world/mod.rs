@@ -86,7 +86,7 @@ impl World {
     /// A world for a validated `config`, reset with seed 0.
     pub fn new(config: SimConfig) -> Self {
         let track = Track::new(config.track);
-        let camera = Camera::new(config.camera);
+        let camera = Camera::new(config.camera).with_supersampling(config.obstacle_supersampling);
         let mut world = Self {
             config,
             track,
