@@ -654,15 +654,32 @@ pub(crate) fn from_json<T: for<'de> Deserialize<'de>>(column: &'static str, s: &
     serde_json::from_str(s).map_err(|source| StoreError::Json { column, source })
 }
 
+/// How long an SQLite connection waits for another's lock.
+const SQLITE_BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 impl SqliteStore {
     /// Opens (creating if needed) the study file at `path`, applying missing migrations.
     pub fn open(path: &Path) -> Result<Self, StoreError> {
-        Self::open_inner(path).map_err(|e| StoreError::Open { path: path.to_path_buf(), source: Box::new(e) })
+        // Two workers creating the same new file at once: switching it to WAL takes an
+        // exclusive lock, and SQLite answers a concurrent opener's lock with SQLITE_BUSY at
+        // once, without the busy handler (seen in CI: "database is locked" from `open`).
+        // Opening is one transaction, so it is retried whole, for as long as the busy timeout.
+        let deadline = std::time::Instant::now() + SQLITE_BUSY_TIMEOUT;
+        loop {
+            match Self::open_inner(path) {
+                Err(StoreError::Sqlite { source: rusqlite::Error::SqliteFailure(e, _) })
+                    if e.code == rusqlite::ErrorCode::DatabaseBusy && std::time::Instant::now() < deadline =>
+                {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                r => return r.map_err(|e| StoreError::Open { path: path.to_path_buf(), source: Box::new(e) }),
+            }
+        }
     }
 
     fn open_inner(path: &Path) -> Result<Self, StoreError> {
         let mut conn = Connection::open(path)?;
-        conn.busy_timeout(std::time::Duration::from_secs(30))?;
+        conn.busy_timeout(SQLITE_BUSY_TIMEOUT)?;
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
         // One writer migrates; concurrent openers wait on the write lock (busy timeout).
