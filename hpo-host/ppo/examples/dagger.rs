@@ -1,0 +1,292 @@
+//! Imitation diagnostics for issue #4: DAgger from the short-sighted scripted baseline.
+//!
+//! Why: PPO's quick policies stop behind the first obstacle in their lane. This asks whether
+//! the network can learn lane changes from the image at all, given an expert that labels every
+//! state the learner reaches (DAgger: Ross et al. 2011), and where it fails.
+//!
+//! ```sh
+//! # 3 DAgger iterations of 30,000 labelled decisions, expert sight 25 m, cruise 8 m/s, 4 epochs:
+//! cargo run --release -p egodrive-ppo --example dagger -- 3 30000 25 8 4 runs/dagger
+//! # The same with the paper network (84×84, 256 units), or the quick heads on 84×84:
+//! NET=paper cargo run --release -p egodrive-ppo --example dagger -- 1 30000 25 8 4 runs/dagger-paper
+//! # One episode of agent 0 driven by a policy, every 10th decision: expert's and policy's knots,
+//! # what the cage did, and what is around the car:
+//! cargo run --release -p egodrive-ppo --example dagger -- diag runs/dagger/iter2.policy
+//! ```
+//!
+//! Iteration 0 is behaviour cloning (the expert drives); iteration i lets the expert drive each
+//! decision with probability 0.5^i and the policy (the runtime, deterministic, through its cage)
+//! otherwise, labels every decision with the expert's plan, aggregates and refits. The expert
+//! is `BaselineDriver` with a limited sight (it knows obstacles only that far ahead, as the
+//! camera resolves them). Decisions standing still with a standing label are kept at 5 %: they
+//! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
+//! sub-sampling and 2,000-decision episodes; the cage has the training limits
+//! (`STOP_MARGIN=m` overrides its stop margin). After each fit it prints the lateral knots'
+//! squared error on the training data itself, split into decisions whose expert plan ends in
+//! another lane ("changing") and the rest, then an evaluation on 6 held-out seeds.
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use egodrive_ppo::config::{Preset, TrainConfig};
+use egodrive_ppo::eval::{evaluate_policy, held_out_seeds};
+use egodrive_ppo::model::ActorCritic;
+use egodrive_ppo::trainer::network_input;
+use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::dims::{ACTION_DIM, KNOTS};
+use egodrive_shared::network::NetworkShape;
+use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+use egodrive_shared::{Command, Trajectory, TrajectoryConfig};
+use egodrive_sim::drivers::{BaselineConfig, answer};
+use egodrive_sim::{BaselineDriver, VecEnv, World};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+type Error = Box<dyn std::error::Error>;
+
+/// The action whose expansion passes through `t`'s points at the knot times: the label of an
+/// expert plan (exact for plans built from actions, a projection for the direct braking ones).
+fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
+    let mut a = [0.0; ACTION_DIM];
+    let pts = &t.points;
+    for k in 0..KNOTS {
+        let time = (k + 1) as f32 * cfg.knot_dt;
+        let i = pts.iter().rposition(|p| p.time <= time).unwrap_or(0).min(pts.len() - 2);
+        let (p, q) = (&pts[i], &pts[i + 1]);
+        let u = ((time - p.time) / (q.time - p.time).max(1e-6)).clamp(0.0, 1.0);
+        a[2 * k] = ((p.y + u * (q.y - p.y)) / cfg.lateral_range).clamp(-1.0, 1.0);
+        a[2 * k + 1] = ((p.speed + u * (q.speed - p.speed)) / cfg.speed_range * 2.0 - 1.0).clamp(-1.0, 1.0);
+    }
+    a
+}
+
+/// Whether `plan` (ego frame of agent `i`) ends in another lane than the car is in.
+fn ends_in_another_lane(world: &World, i: usize, plan: &Trajectory) -> bool {
+    let (track, me) = (world.track(), &world.agents()[i]);
+    let (pose, end) = (me.vehicle.pose, plan.points[plan.points.len() - 1]);
+    let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
+    let f = track.project(pose.x + c * end.x - s * end.y, pose.y + s * end.x + c * end.y);
+    track.nearest_lane(f.d) != track.nearest_lane(me.frenet.d)
+}
+
+fn config() -> TrainConfig {
+    let mut cfg = TrainConfig::preset(Preset::Quick);
+    match std::env::var("NET").as_deref() {
+        Ok("paper") => cfg.network = NetworkShape::PAPER,
+        Ok("84") => cfg.network.downsample = 1,
+        _ => {}
+    }
+    cfg.sim.obstacle_supersampling = 2;
+    cfg.sim.max_episode_steps = 2000;
+    if let Some(m) = std::env::var("STOP_MARGIN").ok().and_then(|s| s.parse().ok()) {
+        cfg.limits.stop_margin = m;
+    }
+    cfg
+}
+
+fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, Error> {
+    let meta = PolicyMetadata { run_id: "dagger".into(), seed: cfg.seed, update: it as u32, hyperparameters: vec![] };
+    Ok(model.valid().to_weight_file(&cfg.network, &meta).map_err(|e| format!("{e:?}"))?)
+}
+
+/// The aggregated data set: network inputs, expert labels, and whether the expert was changing lanes.
+#[derive(Default)]
+struct Dataset {
+    images: Vec<u8>,
+    labels: Vec<f32>,
+    changing: Vec<bool>,
+}
+
+fn main() -> Result<(), Error> {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("diag") {
+        let path = args.get(2).ok_or("diag POLICY [sight]")?;
+        return diag(path, args.get(3).and_then(|s| s.parse().ok()).unwrap_or(25.0));
+    }
+    let arg = |i: usize, d: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let (iterations, samples) = (arg(1, 3.0) as usize, arg(2, 30000.0) as usize);
+    let (sight, cruise, epochs) = (arg(3, 25.0) as f32, arg(4, 8.0) as f32, arg(5, 4.0) as usize);
+    let out = args.get(6).cloned().unwrap_or_else(|| "runs/dagger".into());
+    std::fs::create_dir_all(&out)?;
+
+    let cfg = config();
+    let (d, side) = (cfg.network.downsample as usize, cfg.network.input_side());
+    let px = 3 * side * side;
+    let device = Device::flex().autodiff();
+    device.seed(cfg.seed);
+    let mut model = ActorCritic::init(&cfg.network, &device);
+    let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
+    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let expert = BaselineConfig { sight, cruise_speed: cruise, ..BaselineConfig::default() };
+    let mut data = Dataset::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let eval_seeds = held_out_seeds(6);
+
+    for it in 0..=iterations {
+        let beta = 0.5f64.powi(it as i32);
+        let t0 = std::time::Instant::now();
+        let weights = AlignedBytes::from_slice(&export(&model, &cfg, it)?);
+        let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
+        let mut env = VecEnv::new(cfg.sim.clone())?;
+        env.reset(1000 + it as u64);
+        let mut teacher = BaselineDriver::new(expert);
+        let mut commands = vec![Command::default(); env.len()];
+        let (mut collected, mut ended, mut terminated) = (0, 0, 0);
+        while collected < samples {
+            for (i, cmd) in commands.iter_mut().enumerate() {
+                let obs = env.observations()[i].clone();
+                let plan = teacher.plan(env.world(), i);
+                let label = action_of(&plan, &cfg.sim.trajectory);
+                let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
+                if !standing || rng.random_bool(0.05) {
+                    data.changing.push(ends_in_another_lane(env.world(), i, &plan));
+                    data.images.extend(network_input(&obs, d));
+                    data.labels.extend(label);
+                    collected += 1;
+                }
+                if rng.random_bool(beta) {
+                    *cmd = answer(&obs, plan);
+                } else {
+                    runtime.step(&obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
+                }
+            }
+            for s in env.step(&commands)? {
+                ended += usize::from(s.done());
+                terminated += usize::from(s.terminated);
+            }
+        }
+        let total = data.changing.len();
+        println!(
+            "iter {it}: expert share {beta:.2}, {collected} decisions in {:.1}s ({ended} episodes ended, {terminated} terminated), data {total}",
+            t0.elapsed().as_secs_f32()
+        );
+
+        let t1 = std::time::Instant::now();
+        let (passes, lr) = if it == 0 { (2 * epochs, 1e-3) } else { (epochs, 5e-4) };
+        let mut order: Vec<usize> = (0..total).collect();
+        for e in 0..passes {
+            order.shuffle(&mut rng);
+            let (mut sum, mut count) = (0.0, 0);
+            for chunk in order.chunks(256).filter(|c| c.len() >= 128) {
+                let b = chunk.len();
+                let mut pix = Vec::with_capacity(b * px);
+                let mut lab = Vec::with_capacity(b * ACTION_DIM);
+                for &j in chunk {
+                    pix.extend(data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0));
+                    lab.extend_from_slice(&data.labels[j * ACTION_DIM..(j + 1) * ACTION_DIM]);
+                }
+                let target = Tensor::<2>::from_data(TensorData::new(lab, [b, ACTION_DIM]), &device);
+                let loss = (model.forward_pixels(&pix, b, side, &device).mean - target).square().mean();
+                sum += loss.clone().detach().into_scalar::<f32>();
+                count += 1;
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(lr, model, grads);
+            }
+            if e == 0 || e + 1 == passes {
+                println!("  epoch {e}: mse {:.5}", sum / count.max(1) as f32);
+            }
+        }
+        let [keeping, changing] = lateral_errors(&model, &data, side)?;
+        let n_changing = data.changing.iter().filter(|c| **c).count();
+        println!(
+            "  fit {:.1}s; lateral mse on the training data: keeping {keeping:.5}, changing {changing:.5} ({n_changing} changing of {total})",
+            t1.elapsed().as_secs_f32()
+        );
+        let weights = export(&model, &cfg, it + 1)?;
+        std::fs::write(format!("{out}/iter{it}.policy"), &weights)?;
+        let ev = evaluate_policy(&weights, &cfg, &eval_seeds)?;
+        println!(
+            "  held-out, 6 seeds x 5 agents, 2000 decisions: return {:.1}, laps {:.0} %, collisions {:.0} %, off-road {:.0} %, distance {:.0} m",
+            ev.mean_return,
+            100.0 * ev.lap_completion_rate,
+            100.0 * ev.collision_rate,
+            100.0 * ev.off_road_rate,
+            ev.mean_distance
+        );
+    }
+    Ok(())
+}
+
+/// Mean squared error of the lateral knots on (up to 4,000 of) the lane-keeping and the
+/// lane-changing decisions of the training data.
+fn lateral_errors(model: &ActorCritic, data: &Dataset, side: usize) -> Result<[f64; 2], Error> {
+    let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
+    let mut out = [0.0; 2];
+    for (slot, flag) in [false, true].into_iter().enumerate() {
+        let idx: Vec<usize> = (0..data.changing.len()).filter(|&j| data.changing[j] == flag).take(4000).collect();
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for chunk in idx.chunks(256) {
+            let pix: Vec<f32> = chunk
+                .iter()
+                .flat_map(|&j| data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0))
+                .collect();
+            let mean = valid.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?;
+            for (r, &j) in chunk.iter().enumerate() {
+                for k in (0..ACTION_DIM).step_by(2) {
+                    sum += f64::from((mean[r * ACTION_DIM + k] - data.labels[j * ACTION_DIM + k]).powi(2));
+                    n += 1;
+                }
+            }
+        }
+        out[slot] = sum / n.max(1) as f64;
+    }
+    Ok(out)
+}
+
+/// One episode of agent 0 under `path`'s policy, every 10th decision.
+fn diag(path: &str, sight: f32) -> Result<(), Error> {
+    let cfg = config();
+    let weights = AlignedBytes::from_slice(&std::fs::read(path)?);
+    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    env.reset(424242);
+    let mut teacher = BaselineDriver::new(BaselineConfig { sight, cruise_speed: 8.0, ..BaselineConfig::default() });
+    let mut commands = vec![Command::default(); env.len()];
+    let lateral = |a: &[f32; ACTION_DIM]| a.iter().step_by(2).map(|v| format!("{v:+.2}")).collect::<Vec<_>>().join(" ");
+    let speed = |a: &[f32; ACTION_DIM]| {
+        a.iter()
+            .skip(1)
+            .step_by(2)
+            .map(|v| format!("{:.1}", (v + 1.0) * 0.5 * cfg.sim.trajectory.speed_range))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    for step in 0..cfg.sim.max_episode_steps {
+        for (i, cmd) in commands.iter_mut().enumerate() {
+            let obs = env.observations()[i].clone();
+            let label = action_of(&teacher.plan(env.world(), i), &cfg.sim.trajectory);
+            let status = runtime.step(&obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
+            if i == 0 && step % 10 == 0 {
+                let a = &env.agents()[0];
+                println!(
+                    "t{step:4} s {:7.1} d {:+.2} v {:4.1} | expert lat {} v {} | policy lat {} v {} | {status:?} blend {:.2} stop {:.1}",
+                    a.frenet.s,
+                    a.frenet.d,
+                    a.vehicle.speed,
+                    lateral(&label),
+                    speed(&label),
+                    lateral(&cmd.policy.mean),
+                    speed(&cmd.policy.mean),
+                    cmd.safety.blend,
+                    cmd.safety.stop_distance
+                );
+            }
+        }
+        if step % 100 == 0 {
+            let w = env.world();
+            let me = &w.agents()[0];
+            for o in w.obstacles().iter().filter(|o| o.active) {
+                let x = w.track().delta_s(me.frenet.s, o.at.s);
+                if x > -30.0 && x < 60.0 {
+                    println!("      {:?} at {x:+.1} m, d {:+.2}, {:.1} m/s", o.kind, o.at.d, o.current_speed);
+                }
+            }
+        }
+        if env.step(&commands)?.first().is_some_and(|s| s.done()) {
+            println!("agent 0's episode ended at decision {step} (terminated: {})", env.last_steps()[0].terminated);
+        }
+    }
+    Ok(())
+}
