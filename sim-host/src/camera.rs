@@ -75,6 +75,8 @@ pub struct Camera {
     sub_rays: Vec<[f32; 3]>,
     /// Rays per pixel in `sub_rays`.
     sub_per_pixel: usize,
+    /// Sub-samples per pixel side (1: centre ray only).
+    sub_side: u32,
 }
 
 impl Camera {
@@ -106,7 +108,16 @@ impl Camera {
         let first_ground_row = (0..IMAGE_HEIGHT)
             .find(|r| (0..IMAGE_WIDTH).all(|c| ground_depth[r * IMAGE_WIDTH + c].is_finite()))
             .unwrap_or(IMAGE_HEIGHT);
-        Self { model, rays, ground_depth, ground, first_ground_row, sub_rays: Vec::new(), sub_per_pixel: 0 }
+        Self {
+            model,
+            rays,
+            ground_depth,
+            ground,
+            first_ground_row,
+            sub_rays: Vec::new(),
+            sub_per_pixel: 0,
+            sub_side: 1,
+        }
     }
 
     /// The same camera, labelling a pixel with a solid when the solid covers any of an
@@ -120,6 +131,7 @@ impl Camera {
         let n = n as usize;
         self.sub_rays.clear();
         self.sub_per_pixel = if n > 1 { n * n } else { 0 };
+        self.sub_side = n.max(1) as u32;
         if n > 1 {
             self.sub_rays.reserve(PIXELS * n * n);
             for row in 0..IMAGE_HEIGHT {
@@ -138,7 +150,7 @@ impl Camera {
 
     /// Sub-samples per pixel side (1: centre ray only).
     pub fn supersampling(&self) -> u32 {
-        (self.sub_per_pixel as f64).sqrt().round().max(1.0) as u32
+        self.sub_side
     }
 
     /// The camera model.

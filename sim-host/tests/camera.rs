@@ -127,6 +127,7 @@ fn a_cone_hides_the_road_behind_it_but_not_the_sky_above() {
 fn render_supersampled(solids: &[TaggedSolid], n: u32) -> ClassFrame {
     let track = Track::new(TrackLayout::default());
     let sut = Camera::new(CameraModel::default()).with_supersampling(n);
+    assert_eq!(sut.supersampling(), n.max(1));
     let mut frame = ClassFrame::default();
     sut.render(&straight_pose(&track), &track, solids, &mut frame, &mut Vec::new());
     frame

@@ -22,8 +22,8 @@
 //! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
 //! sub-sampling and 2,000-decision episodes; the cage has the training limits
 //! (`STOP_MARGIN=m` overrides its stop margin). After each fit it prints the lateral knots'
-//! squared error on the training data itself, split into decisions whose expert plan ends in
-//! another lane ("changing") and the rest, then an evaluation on 6 held-out seeds.
+//! squared error on the training data itself, split by what the expert's plan does (keep the
+//! lane, begin a lane change, continue one), then an evaluation on 6 held-out seeds.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -61,13 +61,29 @@ fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
     a
 }
 
-/// Whether `plan` (ego frame of agent `i`) ends in another lane than the car is in.
-fn ends_in_another_lane(world: &World, i: usize, plan: &Trajectory) -> bool {
+/// What agent `i`'s expert plan does: keep the lane, begin a lane change (the plan ends in
+/// another lane and the car is still within 0.5 m of its lane's centre) or continue one.
+fn manoeuvre(world: &World, i: usize, plan: &Trajectory) -> Manoeuvre {
     let (track, me) = (world.track(), &world.agents()[i]);
     let (pose, end) = (me.vehicle.pose, plan.points[plan.points.len() - 1]);
     let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
     let f = track.project(pose.x + c * end.x - s * end.y, pose.y + s * end.x + c * end.y);
-    track.nearest_lane(f.d) != track.nearest_lane(me.frenet.d)
+    let lane = track.nearest_lane(me.frenet.d);
+    if track.nearest_lane(f.d) == lane {
+        Manoeuvre::Keeping
+    } else if (me.frenet.d - track.lane_offset(lane)).abs() < 0.5 {
+        Manoeuvre::Beginning
+    } else {
+        Manoeuvre::Changing
+    }
+}
+
+/// What the expert's plan does with the lane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Manoeuvre {
+    Keeping,
+    Beginning,
+    Changing,
 }
 
 fn config() -> TrainConfig {
@@ -90,12 +106,12 @@ fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, 
     Ok(model.valid().to_weight_file(&cfg.network, &meta).map_err(|e| format!("{e:?}"))?)
 }
 
-/// The aggregated data set: network inputs, expert labels, and whether the expert was changing lanes.
+/// The aggregated data set: network inputs, expert labels, and what the expert's plan does.
 #[derive(Default)]
 struct Dataset {
     images: Vec<u8>,
     labels: Vec<f32>,
-    changing: Vec<bool>,
+    manoeuvres: Vec<Manoeuvre>,
 }
 
 fn main() -> Result<(), Error> {
@@ -140,7 +156,7 @@ fn main() -> Result<(), Error> {
                 let label = action_of(&plan, &cfg.sim.trajectory);
                 let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
                 if !standing || rng.random_bool(0.05) {
-                    data.changing.push(ends_in_another_lane(env.world(), i, &plan));
+                    data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
                     data.images.extend(network_input(&obs, d));
                     data.labels.extend(label);
                     collected += 1;
@@ -156,7 +172,7 @@ fn main() -> Result<(), Error> {
                 terminated += usize::from(s.terminated);
             }
         }
-        let total = data.changing.len();
+        let total = data.manoeuvres.len();
         println!(
             "iter {it}: expert share {beta:.2}, {collected} decisions in {:.1}s ({ended} episodes ended, {terminated} terminated), data {total}",
             t0.elapsed().as_secs_f32()
@@ -164,7 +180,11 @@ fn main() -> Result<(), Error> {
 
         let t1 = std::time::Instant::now();
         let (passes, lr) = if it == 0 { (2 * epochs, 1e-3) } else { (epochs, 5e-4) };
-        let mut order: Vec<usize> = (0..total).collect();
+        // `OVERSAMPLE=k` repeats every lane-change decision k times in each epoch.
+        let repeat = std::env::var("OVERSAMPLE").ok().and_then(|s| s.parse().ok()).unwrap_or(1usize).max(1);
+        let mut order: Vec<usize> = (0..total)
+            .flat_map(|j| std::iter::repeat_n(j, if data.manoeuvres[j] == Manoeuvre::Keeping { 1 } else { repeat }))
+            .collect();
         for e in 0..passes {
             order.shuffle(&mut rng);
             let (mut sum, mut count) = (0.0, 0);
@@ -187,11 +207,13 @@ fn main() -> Result<(), Error> {
                 println!("  epoch {e}: mse {:.5}", sum / count.max(1) as f32);
             }
         }
-        let [keeping, changing] = lateral_errors(&model, &data, side)?;
-        let n_changing = data.changing.iter().filter(|c| **c).count();
+        let [keeping, beginning, changing] = lateral_errors(&model, &data, side)?;
+        let count = |m: Manoeuvre| data.manoeuvres.iter().filter(|x| **x == m).count();
         println!(
-            "  fit {:.1}s; lateral mse on the training data: keeping {keeping:.5}, changing {changing:.5} ({n_changing} changing of {total})",
-            t1.elapsed().as_secs_f32()
+            "  fit {:.1}s; lateral mse on the training data: keeping {keeping:.5}, beginning a change {beginning:.5} ({}), changing {changing:.5} ({}), of {total}",
+            t1.elapsed().as_secs_f32(),
+            count(Manoeuvre::Beginning),
+            count(Manoeuvre::Changing)
         );
         let weights = export(&model, &cfg, it + 1)?;
         std::fs::write(format!("{out}/iter{it}.policy"), &weights)?;
@@ -208,13 +230,14 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
-/// Mean squared error of the lateral knots on (up to 4,000 of) the lane-keeping and the
-/// lane-changing decisions of the training data.
-fn lateral_errors(model: &ActorCritic, data: &Dataset, side: usize) -> Result<[f64; 2], Error> {
+/// Mean squared error of the lateral knots on (up to about 4,000 of, evenly spread) the
+/// decisions of each manoeuvre in the training data.
+fn lateral_errors(model: &ActorCritic, data: &Dataset, side: usize) -> Result<[f64; 3], Error> {
     let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
-    let mut out = [0.0; 2];
-    for (slot, flag) in [false, true].into_iter().enumerate() {
-        let idx: Vec<usize> = (0..data.changing.len()).filter(|&j| data.changing[j] == flag).take(4000).collect();
+    let mut out = [0.0; 3];
+    for (slot, m) in [Manoeuvre::Keeping, Manoeuvre::Beginning, Manoeuvre::Changing].into_iter().enumerate() {
+        let all: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == m).collect();
+        let idx: Vec<usize> = all.iter().copied().step_by(all.len().div_ceil(4000).max(1)).collect();
         let (mut sum, mut n) = (0.0f64, 0usize);
         for chunk in idx.chunks(256) {
             let pix: Vec<f32> = chunk
