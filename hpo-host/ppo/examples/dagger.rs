@@ -21,7 +21,7 @@
 //! camera resolves them). Decisions standing still with a standing label are kept at 5 %: they
 //! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
 //! sub-sampling and 2,000-decision episodes; the cage has the training limits
-//! (`STOP_MARGIN=m` overrides its stop margin). After each fit it prints the lateral knots'
+//! (`STOP_MARGIN=m` overrides its stop margin; `NOISE_RATE=r` the camera's perception noise). After each fit it prints the lateral knots'
 //! squared error on the training data itself, split by what the expert's plan does (keep the
 //! lane, begin a lane change, continue one), then an evaluation on 6 held-out seeds.
 
@@ -98,6 +98,9 @@ fn config() -> TrainConfig {
     if let Some(m) = std::env::var("STOP_MARGIN").ok().and_then(|s| s.parse().ok()) {
         cfg.limits.stop_margin = m;
     }
+    if let Some(r) = std::env::var("NOISE_RATE").ok().and_then(|s| s.parse().ok()) {
+        cfg.sim.noise_rate = r;
+    }
     cfg
 }
 
@@ -173,9 +176,30 @@ fn main() -> Result<(), Error> {
             }
         }
         let total = data.manoeuvres.len();
+        let visible = |m: Manoeuvre| {
+            let n = side * side;
+            let idx: Vec<usize> = (0..total).filter(|&j| data.manoeuvres[j] == m).collect();
+            let with = idx
+                .iter()
+                .filter(|&&j| {
+                    let img = &data.images[j * px..(j + 1) * px];
+                    (0..n).any(|p| {
+                        egodrive_shared::Class::from_color([img[p], img[n + p], img[2 * n + p]])
+                            .is_some_and(|c| c.is_obstacle())
+                    })
+                })
+                .count();
+            100.0 * with as f32 / idx.len().max(1) as f32
+        };
         println!(
             "iter {it}: expert share {beta:.2}, {collected} decisions in {:.1}s ({ended} episodes ended, {terminated} terminated), data {total}",
             t0.elapsed().as_secs_f32()
+        );
+        println!(
+            "  decisions with an obstacle pixel in the network input: keeping {:.0} %, beginning {:.0} %, continuing {:.0} %",
+            visible(Manoeuvre::Keeping),
+            visible(Manoeuvre::Beginning),
+            visible(Manoeuvre::Changing)
         );
 
         let t1 = std::time::Instant::now();
@@ -207,7 +231,8 @@ fn main() -> Result<(), Error> {
                 println!("  epoch {e}: mse {:.5}", sum / count.max(1) as f32);
             }
         }
-        let [keeping, beginning, changing] = lateral_errors(&model, &data, side)?;
+        let [keeping, beginning, changing] = lateral_errors(Some(&model), &data, side)?;
+        let [zero_k, zero_b, zero_c] = lateral_errors(None, &data, side)?;
         let count = |m: Manoeuvre| data.manoeuvres.iter().filter(|x| **x == m).count();
         println!(
             "  fit {:.1}s; lateral mse on the training data: keeping {keeping:.5}, beginning a change {beginning:.5} ({}), changing {changing:.5} ({}), of {total}",
@@ -215,6 +240,7 @@ fn main() -> Result<(), Error> {
             count(Manoeuvre::Beginning),
             count(Manoeuvre::Changing)
         );
+        println!("  (a policy that plans no lateral offset at all: {zero_k:.5}, {zero_b:.5}, {zero_c:.5})");
         let weights = export(&model, &cfg, it + 1)?;
         std::fs::write(format!("{out}/iter{it}.policy"), &weights)?;
         let ev = evaluate_policy(&weights, &cfg, &eval_seeds)?;
@@ -231,9 +257,9 @@ fn main() -> Result<(), Error> {
 }
 
 /// Mean squared error of the lateral knots on (up to about 4,000 of, evenly spread) the
-/// decisions of each manoeuvre in the training data.
-fn lateral_errors(model: &ActorCritic, data: &Dataset, side: usize) -> Result<[f64; 3], Error> {
-    let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
+/// decisions of each manoeuvre in the training data; with no model, of a zero prediction.
+fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> Result<[f64; 3], Error> {
+    let (valid, dev, px) = (model.map(|m| m.valid()), Device::flex(), 3 * side * side);
     let mut out = [0.0; 3];
     for (slot, m) in [Manoeuvre::Keeping, Manoeuvre::Beginning, Manoeuvre::Changing].into_iter().enumerate() {
         let all: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == m).collect();
@@ -244,7 +270,10 @@ fn lateral_errors(model: &ActorCritic, data: &Dataset, side: usize) -> Result<[f
                 .iter()
                 .flat_map(|&j| data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0))
                 .collect();
-            let mean = valid.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?;
+            let mean = match &valid {
+                Some(v) => v.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?,
+                None => vec![0.0; chunk.len() * ACTION_DIM],
+            };
             for (r, &j) in chunk.iter().enumerate() {
                 for k in (0..ACTION_DIM).step_by(2) {
                     sum += f64::from((mean[r * ACTION_DIM + k] - data.labels[j * ACTION_DIM + k]).powi(2));
