@@ -20,10 +20,12 @@
 //! is `BaselineDriver` with a limited sight (it knows obstacles only that far ahead, as the
 //! camera resolves them). Decisions standing still with a standing label are kept at 5 %: they
 //! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
-//! sub-sampling and 2,000-decision episodes; the cage has the training limits
-//! (`STOP_MARGIN=m` overrides its stop margin; `NOISE_RATE=r` the camera's perception noise). After each fit it prints the lateral knots'
-//! squared error on the training data itself, split by what the expert's plan does (keep the
-//! lane, begin a lane change, continue one), then an evaluation on 6 held-out seeds.
+//! sub-sampling and 2,000-decision episodes; the cage has the training limits. Overrides:
+//! `STOP_MARGIN=m` (the cage's stop margin), `NOISE_RATE=r` (the camera's perception noise),
+//! `OVERSAMPLE=k` (every lane-change decision k times per epoch), `NET=paper|84` (network).
+//! After each fit it prints the lateral knots' squared error on the training data itself,
+//! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
+//! beside that of a plan with no lateral offset, then an evaluation on 6 held-out seeds.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
