@@ -6,6 +6,9 @@
 //! brakes as hard as it needs to stop within its sight (up to 3.5 m/s²).
 //!
 //! `cargo run --release -p egodrive-sim --example sight_limited_baseline [SEEDS]`
+//!
+//! `CRUISE=6.5,7` replaces the cruise speeds, `STEPS=3000` the episode length, `SIGHTS=15,25`
+//! the sights.
 
 use egodrive_sim::drivers::BaselineConfig;
 use egodrive_sim::eval::evaluate;
@@ -17,29 +20,31 @@ const CRUISE: [f32; 4] = [6.0, 8.0, 10.0, 18.0];
 fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(10);
     let seeds: Vec<u64> = (0..n).collect();
-    let config = SimConfig::default();
+    let mut config = SimConfig::default();
+    if let Some(steps) = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()) {
+        config.max_episode_steps = steps;
+    }
+    let sights: Vec<f32> = match std::env::var("SIGHTS") {
+        Ok(list) => list.split(',').filter_map(|c| c.trim().parse().ok()).collect(),
+        Err(_) => SIGHTS.iter().copied().chain([f32::INFINITY]).collect(),
+    };
+    let cruises: Vec<f32> = match std::env::var("CRUISE") {
+        Ok(list) => list.split(',').filter_map(|c| c.trim().parse().ok()).collect(),
+        Err(_) => CRUISE.to_vec(),
+    };
     println!(
         "{} seeds × {} agents, {} decisions; cells: laps without collision / collisions / mean distance",
         n, config.agents, config.max_episode_steps
     );
     print!("{:>10}", "cruise");
-    for sight in SIGHTS {
-        print!(" {:>20}", format!("sight {sight:.0} m"));
+    for sight in &sights {
+        print!(" {:>20}", if sight.is_finite() { format!("sight {sight:.0} m") } else { "unlimited".into() });
     }
-    println!(" {:>20}", "unlimited");
-    for cruise in CRUISE {
-        print!("{:>10}", format!("{cruise:.0} m/s"));
-        for sight in SIGHTS.iter().copied().chain([f32::INFINITY]) {
-            let stop_gap = if sight.is_finite() { 5.0 } else { 15.0 };
-            let room = (sight - stop_gap).max(1.0);
-            let tuning = BaselineConfig {
-                cruise_speed: cruise,
-                clear_distance: sight.min(70.0),
-                stop_gap,
-                comfort_decel: (1.2 * cruise * cruise / (2.0 * room)).clamp(0.6, 3.5),
-                sight,
-                ..BaselineConfig::default()
-            };
+    println!();
+    for cruise in cruises {
+        print!("{:>10}", format!("{cruise} m/s"));
+        for &sight in &sights {
+            let tuning = BaselineConfig::sight_limited(sight, cruise);
             let mut env = VecEnv::new(config.clone()).expect("default config");
             let s = evaluate(&mut env, &mut BaselineDriver::new(tuning), &seeds).expect("evaluation");
             print!(

@@ -69,3 +69,16 @@ fn a_baseline_that_sees_only_15_m_ahead_runs_into_what_it_sees_too_late() {
     assert!(short.collision_rate() >= 0.5, "{:#?}", short.episodes);
     assert!(short.mean_distance() < full.mean_distance());
 }
+
+#[test]
+fn the_sight_limited_yardstick_passes_what_it_sees_at_6_5_m_s_with_15_m_of_sight() {
+    let config = SimConfig { max_episode_steps: 600, ..SimConfig::default() };
+    let mut env = VecEnv::new(config).unwrap();
+    let mut driver = BaselineDriver::new(BaselineConfig::sight_limited(15.0, 6.5));
+    let summary = evaluate_to(&mut env, &mut driver, &[0, 1], Horizon::FullEpisode).unwrap();
+    report("yardstick, 15 m sight, 6.5 m/s", &summary);
+    // Slow enough to change lanes within 15 m: no collision, and it does not stop for long
+    // behind anything (60 s at 6.5 m/s is 390 m).
+    assert_eq!(summary.collision_rate(), 0.0, "{:#?}", summary.episodes);
+    assert!(summary.mean_distance() > 300.0, "{:#?}", summary.episodes);
+}

@@ -22,10 +22,13 @@
 //! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
 //! sub-sampling and 2,000-decision episodes; the cage has the training limits. Overrides:
 //! `STOP_MARGIN=m` (the cage's stop margin), `NOISE_RATE=r` (the camera's perception noise),
-//! `OVERSAMPLE=k` (every lane-change decision k times per epoch), `NET=paper|84` (network).
+//! `OVERSAMPLE=k` (every lane-change decision k times per epoch), `NET=paper|84` (network),
+//! `EXPERT=yardstick` (the expert's tuning, see `short_sighted`), `CRUISE=v` (diag's expert).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
-//! beside that of a plan with no lateral offset, then an evaluation on 6 held-out seeds.
+//! beside that of a plan with no lateral offset; for the decisions that begin a change, how
+//! often the fit's last lateral knot points the expert's way and how far it goes (its share of
+//! the label's); then an evaluation on 6 held-out seeds.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -106,6 +109,17 @@ fn config() -> TrainConfig {
     cfg
 }
 
+/// The expert: the baseline with a limited sight. By default only its sight and cruise speed
+/// change (it keeps its 15 m stop gap and 0.6 m/s² planning deceleration); `EXPERT=yardstick`
+/// tunes it as the sight-limited yardstick ([`BaselineConfig::sight_limited`]: a 5 m gap,
+/// braking as hard as its sight needs), the tuning whose lap rates the README tabulates.
+fn short_sighted(sight: f32, cruise: f32) -> BaselineConfig {
+    if std::env::var("EXPERT").as_deref() != Ok("yardstick") {
+        return BaselineConfig { sight, cruise_speed: cruise, ..BaselineConfig::default() };
+    }
+    BaselineConfig::sight_limited(sight, cruise)
+}
+
 fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, Error> {
     let meta = PolicyMetadata { run_id: "dagger".into(), seed: cfg.seed, update: it as u32, hyperparameters: vec![] };
     Ok(model.valid().to_weight_file(&cfg.network, &meta).map_err(|e| format!("{e:?}"))?)
@@ -139,7 +153,7 @@ fn main() -> Result<(), Error> {
     let mut model = ActorCritic::init(&cfg.network, &device);
     let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
-    let expert = BaselineConfig { sight, cruise_speed: cruise, ..BaselineConfig::default() };
+    let expert = short_sighted(sight, cruise);
     let mut data = Dataset::default();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let eval_seeds = held_out_seeds(6);
@@ -243,6 +257,7 @@ fn main() -> Result<(), Error> {
             count(Manoeuvre::Changing)
         );
         println!("  (a policy that plans no lateral offset at all: {zero_k:.5}, {zero_b:.5}, {zero_c:.5})");
+        show_beginnings(&model, &data, side)?;
         let weights = export(&model, &cfg, it + 1)?;
         std::fs::write(format!("{out}/iter{it}.policy"), &weights)?;
         let ev = evaluate_policy(&weights, &cfg, &eval_seeds)?;
@@ -288,6 +303,37 @@ fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> R
     Ok(out)
 }
 
+/// The last lateral knot of the expert's label and of the fit on the decisions that begin a lane
+/// change: how often the fit points the right way, and how far it goes (share of the label).
+fn show_beginnings(model: &ActorCritic, data: &Dataset, side: usize) -> Result<(), Error> {
+    let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
+    let idx: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == Manoeuvre::Beginning).collect();
+    let (mut right_way, mut share, mut left) = (0usize, 0.0f64, 0usize);
+    let mut hist = [0usize; 6];
+    for chunk in idx.chunks(256) {
+        let pix: Vec<f32> =
+            chunk.iter().flat_map(|&j| data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0)).collect();
+        let mean = valid.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?;
+        for (r, &j) in chunk.iter().enumerate() {
+            let label = data.labels[j * ACTION_DIM + ACTION_DIM - 2];
+            let fit = mean[r * ACTION_DIM + ACTION_DIM - 2];
+            left += usize::from(label > 0.0);
+            right_way += usize::from(label * fit > 0.0);
+            let q = f64::from(fit / label);
+            share += q;
+            hist[((q * 5.0).floor().clamp(0.0, 5.0)) as usize] += 1;
+        }
+    }
+    let n = idx.len().max(1) as f64;
+    println!(
+        "  beginnings: {:.0} % to the left; fit's last lateral knot points the right way in {:.0} %, mean share of the label {:.2}; shares <0.2 .. >=1 by 0.2: {hist:?}",
+        100.0 * left as f64 / n,
+        100.0 * right_way as f64 / n,
+        share / n
+    );
+    Ok(())
+}
+
 /// One episode of agent 0 under `path`'s policy, every 10th decision.
 fn diag(path: &str, sight: f32) -> Result<(), Error> {
     let cfg = config();
@@ -296,7 +342,8 @@ fn diag(path: &str, sight: f32) -> Result<(), Error> {
     let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
     let mut env = VecEnv::new(cfg.sim.clone())?;
     env.reset(424242);
-    let mut teacher = BaselineDriver::new(BaselineConfig { sight, cruise_speed: 8.0, ..BaselineConfig::default() });
+    let cruise = std::env::var("CRUISE").ok().and_then(|s| s.parse().ok()).unwrap_or(8.0);
+    let mut teacher = BaselineDriver::new(short_sighted(sight, cruise));
     let mut commands = vec![Command::default(); env.len()];
     let lateral = |a: &[f32; ACTION_DIM]| a.iter().step_by(2).map(|v| format!("{v:+.2}")).collect::<Vec<_>>().join(" ");
     let speed = |a: &[f32; ACTION_DIM]| {

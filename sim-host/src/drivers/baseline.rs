@@ -68,6 +68,25 @@ impl Default for BaselineConfig {
     }
 }
 
+impl BaselineConfig {
+    /// The yardstick for a camera driver (`examples/sight_limited_baseline.rs`): it knows of
+    /// obstacles and cars only `sight` m ahead, cruises at `cruise` m/s, reacts as soon as it
+    /// sees something, keeps a 5 m gap where it must stop (15 m with unlimited sight) and
+    /// brakes as hard as its sight needs, between 0.6 and 3.5 m/s².
+    pub fn sight_limited(sight: f32, cruise: f32) -> Self {
+        let stop_gap = if sight.is_finite() { 5.0 } else { 15.0 };
+        let room = (sight - stop_gap).max(1.0);
+        Self {
+            cruise_speed: cruise,
+            clear_distance: sight.min(70.0),
+            stop_gap,
+            comfort_decel: (1.2 * cruise * cruise / (2.0 * room)).clamp(0.6, 3.5),
+            sight,
+            ..Self::default()
+        }
+    }
+}
+
 /// Speed ramps tried in turn, m/s² (the first that the controller accepts wins).
 const RAMPS: [f32; 7] = [1.0, 0.7, 0.45, 0.3, 0.18, 0.1, 0.0];
 
