@@ -5,8 +5,11 @@
 //! state the learner reaches (DAgger: Ross et al. 2011), and where it fails.
 //!
 //! ```sh
-//! # 3 DAgger iterations of 30,000 labelled decisions, expert sight 25 m, cruise 8 m/s, 4 epochs:
+//! # 3 DAgger iterations of 30,000 labelled decisions, expert sight 25 m, cruise 8 m/s, 4 epochs
+//! # (passes over the data: twice that at iteration 0):
 //! cargo run --release -p egodrive-ppo --example dagger -- 3 30000 25 8 4 runs/dagger
+//! # Fits long enough to learn where lane changes begin (100 passes, then 50; about 35 minutes):
+//! MIMALLOC_PURGE_DELAY=-1 cargo run --release -p egodrive-ppo --example dagger -- 2 30000 25 8 50 runs/dagger-long
 //! # The same with the paper network (84×84, 256 units), or the quick heads on 84×84:
 //! NET=paper cargo run --release -p egodrive-ppo --example dagger -- 1 30000 25 8 4 runs/dagger-paper
 //! # One episode of agent 0 driven by a policy, every 10th decision: expert's and policy's knots,
@@ -28,7 +31,8 @@
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
 //! often the fit's last lateral knot points the expert's way and how far it goes (its share of
-//! the label's); then an evaluation on 6 held-out seeds.
+//! the label's); the same on a third as many labelled decisions that no fit trains on (the
+//! expert driving, episodes of other seeds); then an evaluation on 6 held-out seeds.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -49,6 +53,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 type Error = Box<dyn std::error::Error>;
+
+/// The binary's allocator (see the dev-dependency's note).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// The action whose expansion passes through `t`'s points at the knot times: the label of an
 /// expert plan (exact for plans built from actions, a projection for the direct braking ones).
@@ -146,7 +154,7 @@ fn main() -> Result<(), Error> {
     std::fs::create_dir_all(&out)?;
 
     let cfg = config();
-    let (d, side) = (cfg.network.downsample as usize, cfg.network.input_side());
+    let side = cfg.network.input_side();
     let px = 3 * side * side;
     let device = Device::flex().autodiff();
     device.seed(cfg.seed);
@@ -157,40 +165,24 @@ fn main() -> Result<(), Error> {
     let mut data = Dataset::default();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let eval_seeds = held_out_seeds(6);
+    // Labelled decisions no fit trains on (the expert drives, episodes of other seeds, its own
+    // random stream so the training data stay as they were): does a fit that begins lane
+    // changes on its training images also begin them on new ones?
+    let mut unseen = Dataset::default();
+    {
+        let weights = AlignedBytes::from_slice(&export(&model, &cfg, 0)?);
+        let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
+        let mut own = ChaCha8Rng::seed_from_u64(9);
+        collect(&cfg, expert, &mut runtime, 1.0, 9000, samples.div_ceil(3), &mut own, &mut unseen)?;
+    }
 
     for it in 0..=iterations {
         let beta = 0.5f64.powi(it as i32);
         let t0 = std::time::Instant::now();
         let weights = AlignedBytes::from_slice(&export(&model, &cfg, it)?);
         let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
-        let mut env = VecEnv::new(cfg.sim.clone())?;
-        env.reset(1000 + it as u64);
-        let mut teacher = BaselineDriver::new(expert);
-        let mut commands = vec![Command::default(); env.len()];
-        let (mut collected, mut ended, mut terminated) = (0, 0, 0);
-        while collected < samples {
-            for (i, cmd) in commands.iter_mut().enumerate() {
-                let obs = env.observations()[i].clone();
-                let plan = teacher.plan(env.world(), i);
-                let label = action_of(&plan, &cfg.sim.trajectory);
-                let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
-                if !standing || rng.random_bool(0.05) {
-                    data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
-                    data.images.extend(network_input(&obs, d));
-                    data.labels.extend(label);
-                    collected += 1;
-                }
-                if rng.random_bool(beta) {
-                    *cmd = answer(&obs, plan);
-                } else {
-                    runtime.step(&obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
-                }
-            }
-            for s in env.step(&commands)? {
-                ended += usize::from(s.done());
-                terminated += usize::from(s.terminated);
-            }
-        }
+        let (collected, ended, terminated) =
+            collect(&cfg, expert, &mut runtime, beta, 1000 + it as u64, samples, &mut rng, &mut data)?;
         let total = data.manoeuvres.len();
         let visible = |m: Manoeuvre| {
             let n = side * side;
@@ -237,14 +229,19 @@ fn main() -> Result<(), Error> {
                     lab.extend_from_slice(&data.labels[j * ACTION_DIM..(j + 1) * ACTION_DIM]);
                 }
                 let target = Tensor::<2>::from_data(TensorData::new(lab, [b, ACTION_DIM]), &device);
-                let loss = (model.forward_pixels(&pix, b, side, &device).mean - target).square().mean();
+                let out = model.forward_pixels(&pix, b, side, &device);
+                // The value and log-std outputs join the loss with weight 0: an output that the
+                // backward pass never reaches stays registered in burn's autodiff graph, and the
+                // graph's bookkeeping then grew until it took 89 % of the CPU in a 100-pass fit.
+                let unused = (out.value.sum() + out.log_std.sum()).mul_scalar(0.0);
+                let loss = (out.mean - target).square().mean() + unused;
                 sum += loss.clone().detach().into_scalar::<f32>();
                 count += 1;
                 let grads = GradientsParams::from_grads(loss.backward(), &model);
                 model = optim.step(lr, model, grads);
             }
-            if e == 0 || e + 1 == passes {
-                println!("  epoch {e}: mse {:.5}", sum / count.max(1) as f32);
+            if e < 2 || e + 1 == passes || (e + 1) % 10 == 0 {
+                println!("  epoch {e}: mse {:.5} ({:.1}s)", sum / count.max(1) as f32, t1.elapsed().as_secs_f32());
             }
         }
         let [keeping, beginning, changing] = lateral_errors(Some(&model), &data, side)?;
@@ -257,7 +254,14 @@ fn main() -> Result<(), Error> {
             count(Manoeuvre::Changing)
         );
         println!("  (a policy that plans no lateral offset at all: {zero_k:.5}, {zero_b:.5}, {zero_c:.5})");
-        show_beginnings(&model, &data, side)?;
+        show_beginnings(&model, &data, side, "training data")?;
+        let [keeping, beginning, changing] = lateral_errors(Some(&model), &unseen, side)?;
+        let [zero_k, zero_b, zero_c] = lateral_errors(None, &unseen, side)?;
+        println!(
+            "  on {} unseen decisions (other seeds, the expert driving): keeping {keeping:.5}, beginning {beginning:.5}, changing {changing:.5} (no offset: {zero_k:.5}, {zero_b:.5}, {zero_c:.5})",
+            unseen.manoeuvres.len()
+        );
+        show_beginnings(&model, &unseen, side, "unseen decisions")?;
         let weights = export(&model, &cfg, it + 1)?;
         std::fs::write(format!("{out}/iter{it}.policy"), &weights)?;
         let ev = evaluate_policy(&weights, &cfg, &eval_seeds)?;
@@ -273,8 +277,54 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
+/// Labels `samples` decisions into `data` from episodes seeded `seed`: the expert drives each
+/// decision with probability `beta`, `runtime` (deterministic, through its cage) otherwise.
+/// Returns the decisions kept, the episodes ended and those terminated.
+#[allow(clippy::too_many_arguments)]
+fn collect(
+    cfg: &TrainConfig,
+    expert: BaselineConfig,
+    runtime: &mut Runtime,
+    beta: f64,
+    seed: u64,
+    samples: usize,
+    rng: &mut ChaCha8Rng,
+    data: &mut Dataset,
+) -> Result<(usize, usize, usize), Error> {
+    let d = cfg.network.downsample as usize;
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    env.reset(seed);
+    let mut teacher = BaselineDriver::new(expert);
+    let mut commands = vec![Command::default(); env.len()];
+    let (mut collected, mut ended, mut terminated) = (0, 0, 0);
+    while collected < samples {
+        for (i, cmd) in commands.iter_mut().enumerate() {
+            let obs = env.observations()[i].clone();
+            let plan = teacher.plan(env.world(), i);
+            let label = action_of(&plan, &cfg.sim.trajectory);
+            let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
+            if !standing || rng.random_bool(0.05) {
+                data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
+                data.images.extend(network_input(&obs, d));
+                data.labels.extend(label);
+                collected += 1;
+            }
+            if rng.random_bool(beta) {
+                *cmd = answer(&obs, plan);
+            } else {
+                runtime.step(&obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
+            }
+        }
+        for s in env.step(&commands)? {
+            ended += usize::from(s.done());
+            terminated += usize::from(s.terminated);
+        }
+    }
+    Ok((collected, ended, terminated))
+}
+
 /// Mean squared error of the lateral knots on (up to about 4,000 of, evenly spread) the
-/// decisions of each manoeuvre in the training data; with no model, of a zero prediction.
+/// decisions of each manoeuvre in `data`; with no model, of a zero prediction.
 fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> Result<[f64; 3], Error> {
     let (valid, dev, px) = (model.map(|m| m.valid()), Device::flex(), 3 * side * side);
     let mut out = [0.0; 3];
@@ -303,9 +353,9 @@ fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> R
     Ok(out)
 }
 
-/// The last lateral knot of the expert's label and of the fit on the decisions that begin a lane
-/// change: how often the fit points the right way, and how far it goes (share of the label).
-fn show_beginnings(model: &ActorCritic, data: &Dataset, side: usize) -> Result<(), Error> {
+/// The last lateral knot of the expert's label and of the fit on the decisions of `data` that
+/// begin a lane change: how often the fit points the right way, and how far it goes (share of the label).
+fn show_beginnings(model: &ActorCritic, data: &Dataset, side: usize, what: &str) -> Result<(), Error> {
     let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
     let idx: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == Manoeuvre::Beginning).collect();
     let (mut right_way, mut share, mut left) = (0usize, 0.0f64, 0usize);
@@ -326,7 +376,7 @@ fn show_beginnings(model: &ActorCritic, data: &Dataset, side: usize) -> Result<(
     }
     let n = idx.len().max(1) as f64;
     println!(
-        "  beginnings: {:.0} % to the left; fit's last lateral knot points the right way in {:.0} %, mean share of the label {:.2}; shares <0.2 .. >=1 by 0.2: {hist:?}",
+        "  beginnings in the {what}: {:.0} % to the left; fit's last lateral knot points the right way in {:.0} %, mean share of the label {:.2}; shares <0.2 .. >=1 by 0.2: {hist:?}",
         100.0 * left as f64 / n,
         100.0 * right_way as f64 / n,
         share / n

@@ -76,9 +76,10 @@ pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mod
     let entropy = (out.log_std + (HALF_LN_TAU + 0.5)).sum();
     let total = policy.clone() + value.clone().mul_scalar(0.5) - entropy.clone().mul_scalar(beta);
 
+    // The metrics need no gradient: on detached tensors they stay out of the autodiff graph.
     let scalar = |x: Tensor<1>| x.into_scalar::<f32>();
-    let approx_kl = scalar(log_ratio.clone().sum_dim(1).neg().mean());
-    let clipped = (ratio - 1.0).abs().greater_elem(epsilon).float();
+    let approx_kl = scalar(log_ratio.detach().sum_dim(1).neg().mean());
+    let clipped = (ratio.detach() - 1.0).abs().greater_elem(epsilon).float();
     let clip_fraction = scalar(clipped.mean());
     PpoLoss {
         total,
