@@ -54,7 +54,13 @@ pub fn update_throughput(
         let (action, log_prob) = (std::array::from_fn(|_| draw()), std::array::from_fn(|_| draw()));
         minibatch.push(&input, &action, &log_prob, draw(), draw(), draw());
     }
-    let settings = StepSettings { learning_rate: 3e-4, epsilon: 0.2, beta: 1e-3, ratio: RatioMode::PerDimension };
+    let settings = StepSettings {
+        learning_rate: 3e-4,
+        epsilon: 0.2,
+        beta: 1e-3,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+    };
     let mut step = || {
         // The minibatch was built for this learner's input side.
         let _ = learner.step(&minibatch, settings);

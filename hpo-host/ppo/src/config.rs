@@ -51,6 +51,17 @@ pub struct PpoConfig {
     /// update 1.8x faster on 2 cores, but quick runs with 2 ended lower on 4 of training seeds
     /// 1-5 (mean held-out return 161 against 177), which is not explained yet (README).
     pub learner_shards: usize,
+    /// log σ of every action dimension at the start of the run, replacing the documented
+    /// initialisation's (`model::INITIAL_LOG_STD`, −1.6) or an `init_policy`'s. Unset by
+    /// default. Fine-tuning a policy whose actions need sub-metre precision (a lane change)
+    /// under σ = e^−1.6 ≈ 0.2 of the ±12 m lateral range perturbs it by metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_log_std: Option<f32>,
+    /// Updates at the start of the run that train only the critic's own layers, on the
+    /// unclipped value loss, while the actor acts unchanged (default 0). Fine-tuning needs
+    /// them: an imitated actor comes with an untrained critic, whose value loss otherwise
+    /// reaches the shared encoder and moves the actor with it.
+    pub critic_warmup_updates: usize,
 }
 
 impl Default for PpoConfig {
@@ -71,6 +82,8 @@ impl Default for PpoConfig {
             adam_epsilon: 1e-8,
             noise_correlation: 0.0,
             learner_shards: 1,
+            initial_log_std: None,
+            critic_warmup_updates: 0,
         }
     }
 }
@@ -96,6 +109,11 @@ pub struct TrainConfig {
     pub sim: SimConfig,
     /// The runtime's safety limits.
     pub limits: SafetyLimits,
+    /// Start from this weight file (actor, log σ and critic) instead of the documented random
+    /// initialisation: fine-tuning a deployed or imitated policy. Its network shape must equal
+    /// `network`. A resumed run continues from its checkpoint and does not read it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init_policy: Option<std::path::PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -182,6 +200,7 @@ impl TrainConfig {
                 network: NetworkShape::PAPER,
                 sim: training_sim(SimConfig::default()),
                 limits: training_limits(&SimConfig::default()),
+                init_policy: None,
             },
             Preset::Quick => Self {
                 seed: 1,
@@ -203,6 +222,7 @@ impl TrainConfig {
                 },
                 sim: training_sim(SimConfig { max_episode_steps: 600, ..SimConfig::default() }),
                 limits: training_limits(&SimConfig::default()),
+                init_policy: None,
             },
             Preset::QuickTrial => {
                 let mut c = Self::preset(Preset::Quick);
@@ -292,6 +312,11 @@ impl TrainConfig {
         }
         if p.learner_shards == 0 || p.learner_shards > p.batch_size {
             return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
+        }
+        if let Some(l) = p.initial_log_std
+            && !(crate::model::LOG_STD_RANGE.0..=crate::model::LOG_STD_RANGE.1).contains(&l)
+        {
+            return bad("ppo.initial_log_std", "must be within the clamp range of log σ, [-20, 2]");
         }
         if let Err(e) = self.network.validate() {
             return Err(ConfigError { key: "network", reason: format!("{e:?}") });

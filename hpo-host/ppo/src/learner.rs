@@ -17,7 +17,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
-use crate::loss::{RatioMode, Targets, ppo_loss};
+use crate::loss::{RatioMode, Targets, ppo_loss, value_only_loss};
 use crate::model::ActorCritic;
 
 /// One minibatch's samples, as flat row-major host buffers.
@@ -138,6 +138,9 @@ pub struct StepSettings {
     pub beta: f32,
     /// How the probability ratio is formed.
     pub ratio: RatioMode,
+    /// Train the critic's own layers only, on [`value_only_loss`]: the shared encoder, the
+    /// actor and log σ keep their weights (the critic warm-up).
+    pub critic_only: bool,
 }
 
 /// The actor-critic and its Adam state.
@@ -191,9 +194,17 @@ impl Learner {
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
             let (images, t) = batch.shard(rows, side, device);
-            let loss = ppo_loss(model.forward_pixels(images, b, side, device), t, s.epsilon, s.beta, s.ratio);
+            let out = model.forward_pixels(images, b, side, device);
+            let loss =
+                if s.critic_only { value_only_loss(out, t) } else { ppo_loss(out, t, s.epsilon, s.beta, s.ratio) };
             // Weighted by its share: the shards' gradients sum to the whole minibatch's.
-            let grads = GradientsParams::from_grads(loss.total.mul_scalar(weight).backward(), &model);
+            let mut all = loss.total.mul_scalar(weight).backward();
+            let grads = if s.critic_only {
+                // Parameters without a gradient are left alone by Adam, its moments included.
+                GradientsParams::from_params(&mut all, &model, &model.critic_parameters())
+            } else {
+                GradientsParams::from_grads(all, &model)
+            };
             let parts = StepLoss {
                 policy: loss.policy * weight,
                 value: loss.value * weight,

@@ -55,6 +55,23 @@ pub fn log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>) -> Tens
     z.square().mul_scalar(-0.5) - log_std - HALF_LN_TAU
 }
 
+/// The critic's loss alone, unclipped: ½·(returns − v)², for the critic warm-up
+/// (`ppo.critic_warmup_updates`). The PPO value loss lets v move at most ε past the value it
+/// had when acting, per update, which a critic far from its targets (a fine-tuned actor's
+/// untrained critic) would need a hundred updates to cross. The policy metrics are zero.
+pub fn value_only_loss(out: ActorCriticOutput, t: Targets) -> PpoLoss {
+    let value = (t.returns - out.value).square().mean();
+    let entropy = (out.log_std + (HALF_LN_TAU + 0.5)).sum().detach().into_scalar::<f32>();
+    PpoLoss {
+        total: value.clone().mul_scalar(0.5),
+        policy: 0.0,
+        value: value.detach().into_scalar::<f32>(),
+        entropy,
+        approx_kl: 0.0,
+        clip_fraction: 0.0,
+    }
+}
+
 /// The PPO loss for one minibatch.
 pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mode: RatioMode) -> PpoLoss {
     let logp = log_prob(t.actions, out.mean, out.log_std.clone());

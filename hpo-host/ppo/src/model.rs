@@ -133,6 +133,20 @@ impl ActorCritic {
         ActorCriticOutput { mean, log_std, value }
     }
 
+    /// The parameters of the critic's own layers (not the shared encoder's).
+    pub fn critic_parameters(&self) -> Vec<burn::module::ParamId> {
+        [&self.critic1, &self.critic2, &self.value]
+            .into_iter()
+            .flat_map(|l| std::iter::once(l.weight.id).chain(l.bias.as_ref().map(|b| b.id)))
+            .collect()
+    }
+
+    /// The same network with log σ of every action dimension set to `log_std`.
+    pub fn with_log_std(mut self, log_std: f32, device: &Device) -> Self {
+        self.log_std = Param::from_tensor(Tensor::full([ACTION_DIM], log_std, device));
+        self
+    }
+
     /// Loads every parameter from a validated weight file.
     pub fn from_weight_file(file: &WeightFile<'_>, device: &Device) -> Self {
         let shape = *file.shape();

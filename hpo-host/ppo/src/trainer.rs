@@ -11,9 +11,9 @@
 
 use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::WeightFile;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, SafetyRule};
+use egodrive_shared::{NetworkShape, WeightFile};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -44,6 +44,14 @@ pub enum TrainError {
     /// A checkpoint to resume from cannot be used.
     #[error("the checkpoint cannot be resumed: {0}")]
     Checkpoint(String),
+    /// The policy to start from (`init_policy`) cannot be used.
+    #[error("init_policy {path}: {reason}")]
+    InitPolicy {
+        /// The weight file.
+        path: std::path::PathBuf,
+        /// Why it is refused.
+        reason: String,
+    },
     /// The iceoryx2 transport to the simulator and node failed (`--transport ipc`).
     #[error("transport: {0}")]
     Transport(#[from] egodrive_ipc::IpcError),
@@ -158,6 +166,18 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
     train_with(cfg, &mut rollout, None, |m, _| on_update(m))
 }
 
+/// The model of the weight file at `path`, refused unless it parses and has `shape`.
+fn initial_model(path: &std::path::Path, shape: &NetworkShape, device: &Device) -> Result<ActorCritic, TrainError> {
+    let refuse = |reason: String| TrainError::InitPolicy { path: path.to_owned(), reason };
+    let bytes = std::fs::read(path).map_err(|e| refuse(e.to_string()))?;
+    let aligned = AlignedBytes::from_slice(&bytes);
+    let file = WeightFile::parse(&aligned).map_err(|e| refuse(format!("not a valid weight file: {e:?}")))?;
+    if file.shape() != shape {
+        return Err(refuse(format!("its network shape {:?} differs from the config's {shape:?}", file.shape())));
+    }
+    Ok(ActorCritic::from_weight_file(&file, device))
+}
+
 /// Trains a policy with `cfg` on the experience of `rollout` (in-process or over a
 /// transport), from scratch or from `resume`; after each update `on_update` sees its
 /// metrics and the checkpoint to persist.
@@ -174,6 +194,12 @@ pub fn train_with(
     let stream_seed = if start == 0 { cfg.seed } else { resume_seed(cfg.seed, start) };
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed);
     let mut model = ActorCritic::init(&cfg.network, &device);
+    if let (None, Some(path)) = (&resume, &cfg.init_policy) {
+        model = initial_model(path, &cfg.network, &device)?;
+    }
+    if let (None, Some(l)) = (&resume, cfg.ppo.initial_log_std) {
+        model = model.with_log_std(l, &device);
+    }
     if let Some(c) = &resume {
         let aligned = AlignedBytes::from_slice(&c.weights);
         let file = WeightFile::parse(&aligned)
@@ -291,8 +317,13 @@ pub fn train_with(
         }
         normalise_advantages(&mut buffer);
         let (lr_now, beta_now, eps_now) = (lr.at(update as u64), beta.at(update as u64), eps.at(update as u64));
-        let settings =
-            StepSettings { learning_rate: lr_now, epsilon: eps_now as f32, beta: beta_now as f32, ratio: p.ratio };
+        let settings = StepSettings {
+            learning_rate: lr_now,
+            epsilon: eps_now as f32,
+            beta: beta_now as f32,
+            ratio: p.ratio,
+            critic_only: update < p.critic_warmup_updates,
+        };
         let mut idx: Vec<usize> = (0..buffer.len()).collect();
         let mut sums = [0.0f32; 5];
         let mut batches = 0.0f32;

@@ -35,7 +35,13 @@ fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
         let l: [f32; 12] = logp[i * 12..(i + 1) * 12].try_into().unwrap();
         batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], ret[i], val[i]);
     }
-    let settings = StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::PerDimension };
+    let settings = StepSettings {
+        learning_rate: 1e-3,
+        epsilon: 0.2,
+        beta: 1e-2,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+    };
     let model = ActorCritic::init(&shape, &device);
     let export =
         |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
@@ -93,7 +99,8 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
         batch.push(&vec![7u8; 3 * side * side - 1], &[0.0; 12], &[0.0; 12], 1.0, 1.0, 0.0);
     }
     let before = learner.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap();
-    let settings = StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::Joint };
+    let settings =
+        StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::Joint, critic_only: false };
     let err = learner.step(&batch, settings).unwrap_err();
     assert_eq!(err.samples, 2);
     assert!(err.to_string().contains("image values"), "{err}");
@@ -120,7 +127,13 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         let l: [f32; 12] = std::array::from_fn(|j| logp[i * 12 + j] - 2.0);
         batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], ret[i], val[i]);
     }
-    let settings = StepSettings { learning_rate: 3e-4, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::PerDimension };
+    let settings = StepSettings {
+        learning_rate: 3e-4,
+        epsilon: 0.2,
+        beta: 1e-2,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+    };
     let model = ActorCritic::init(&shape, &device);
     let mut learners: Vec<Learner> = [1, 2].map(|k| Learner::new(model.clone(), 1e-8, k, side, &device)).into();
     let weights =
@@ -140,5 +153,57 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         // Adam moves every tensor by about lr per step: 20 steps ≈ 6e-3.
         assert!(moved > 1e-3, "{kind:?} moved only {moved:e}");
         assert!(apart <= 1e-5, "{kind:?}: one and two shards {apart:e} apart after 20 steps");
+    }
+}
+
+/// The critic warm-up (`critic_only`), on two shards: the critic's own layers learn the
+/// returns, and every other tensor (encoder, actor, log σ) keeps its exact bits.
+#[test]
+fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit() {
+    use egodrive_shared::TensorKind::{CriticFc1Bias, CriticFc1Weight, CriticFc2Bias, CriticFc2Weight};
+    use egodrive_shared::TensorKind::{CriticValueBias, CriticValueWeight};
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick).network;
+    let side = shape.input_side();
+    let (b, px) = (64, 3 * side * side);
+    let bytes: Vec<u8> = noise(b * px, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
+    let (actions, logp, adv) = (noise(b * 12, 1.0), noise(b * 12, 2.0), noise(b, 3.0));
+    let mut batch = Minibatch::with_capacity(b, side);
+    for i in 0..b {
+        let a: [f32; 12] = std::array::from_fn(|j| actions[i * 12 + j]);
+        let l: [f32; 12] = std::array::from_fn(|j| logp[i * 12 + j]);
+        // Returns far from the fresh critic's values (≈ 0), as a fine-tuned actor's are.
+        batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], 20.0 + 5.0 * adv[i], 0.0);
+    }
+    let settings = StepSettings {
+        learning_rate: 1e-2,
+        epsilon: 0.2,
+        beta: 1e-2,
+        ratio: RatioMode::PerDimension,
+        critic_only: true,
+    };
+    let mut learner = Learner::new(ActorCritic::init(&shape, &device), 1e-8, 2, side, &device);
+    let weights =
+        |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    let start = weights(&learner);
+    let first = learner.step(&batch, settings).unwrap();
+    let mut last = first;
+    for _ in 0..30 {
+        last = learner.step(&batch, settings).unwrap();
+    }
+    println!("value loss {} -> {}", first.value, last.value);
+    assert!(last.value < 0.5 * first.value, "value loss {} -> {}", first.value, last.value);
+    assert_eq!((last.policy, last.approx_kl, last.clip_fraction), (0.0, 0.0, 0.0));
+    let end = weights(&learner);
+    let (f0, f1) = (WeightFile::parse(&start).unwrap(), WeightFile::parse(&end).unwrap());
+    let critic = [CriticFc1Weight, CriticFc1Bias, CriticFc2Weight, CriticFc2Bias, CriticValueWeight, CriticValueBias];
+    for kind in shape.tensors().map(|t| t.kind) {
+        let moved = f0.tensor(kind).iter().zip(f1.tensor(kind)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        if critic.contains(&kind) {
+            assert!(moved > 1e-3, "{kind:?} moved only {moved:e}");
+        } else {
+            assert_eq!(f0.tensor(kind), f1.tensor(kind), "{kind:?} changed by {moved:e} in a critic-only step");
+        }
     }
 }

@@ -60,6 +60,10 @@ struct TrainArgs {
     /// Continue the run in --out from its last checkpoint (same config), if it has one.
     #[arg(long)]
     resume: bool,
+    /// Start from this policy (weight file of the same network shape) instead of random
+    /// weights: fine-tuning. Recorded as `init_policy` in the run's config.toml.
+    #[arg(long)]
+    init_policy: Option<PathBuf>,
     /// Run as a study trial: read the trial JSON from stdin, apply its hyperparameters and
     /// seed, and print the objective JSON as the last stdout line.
     #[arg(long)]
@@ -497,6 +501,9 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
     };
     if let Some(n) = a.updates {
         cfg.ppo.max_updates = n;
+    }
+    if let Some(p) = &a.init_policy {
+        cfg.init_policy = Some(p.clone());
     }
     let mut out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs/train"));
     if a.trial {

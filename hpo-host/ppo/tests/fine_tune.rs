@@ -1,0 +1,125 @@
+//! Training from a given policy (`init_policy`): the run starts from its weights, and a file
+//! that does not fit is refused before any experience is collected.
+
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use egodrive_ppo::trainer::TrainError;
+use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};
+use egodrive_shared::WeightFile;
+use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
+
+fn tiny() -> TrainConfig {
+    let mut cfg = TrainConfig::preset(Preset::Quick);
+    cfg.sim.agents = 2;
+    cfg.sim.max_episode_steps = 20;
+    cfg.ppo.batch_size = 32;
+    cfg.ppo.buffer_size = 64;
+    cfg.ppo.time_horizon = 16;
+    cfg.ppo.num_epoch = 1;
+    cfg.ppo.max_updates = 1;
+    cfg
+}
+
+fn model_of(bytes: &[u8], device: &Device) -> ActorCritic {
+    let aligned = AlignedBytes::from_slice(bytes);
+    ActorCritic::from_weight_file(&WeightFile::parse(&aligned).expect("a valid weight file"), device)
+}
+
+/// The largest difference between two models' mean, log σ and value on the same inputs.
+fn max_output_difference(a: &ActorCritic, b: &ActorCritic, side: usize, device: &Device) -> f32 {
+    let x = Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), device);
+    let (oa, ob) = (a.forward(x.clone()), b.forward(x));
+    largest_difference(oa.mean, ob.mean)
+        .max(largest_difference(oa.log_std, ob.log_std))
+        .max(largest_difference(oa.value, ob.value))
+}
+
+fn largest_difference<const D: usize>(p: Tensor<D>, q: Tensor<D>) -> f32 {
+    let v: Vec<f32> = (p - q).abs().max().into_data().try_to_vec::<f32>().expect("f32");
+    v[0]
+}
+
+#[test]
+fn a_run_with_an_init_policy_starts_from_its_weights() {
+    let device = Device::flex().autodiff();
+    device.seed(7);
+    let cfg0 = tiny();
+    let start = ActorCritic::init(&cfg0.network, &device);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("start.policy");
+    std::fs::write(&path, start.valid().to_weight_file(&cfg0.network, &PolicyMetadata::default()).unwrap()).unwrap();
+    // A learning rate of 1e-12 leaves the weights where the run began.
+    let mut cfg = TrainConfig { init_policy: Some(path), ..cfg0.clone() };
+    cfg.ppo.learning_rate = 1e-12;
+    let side = cfg.network.input_side();
+    let tuned = model_of(&train(&cfg, |_| {}).unwrap().final_policy, &device);
+    let fresh =
+        model_of(&train(&TrainConfig { init_policy: None, ..cfg.clone() }, |_| {}).unwrap().final_policy, &device);
+    let from_start = max_output_difference(&start, &tuned, side, &device);
+    let from_fresh = max_output_difference(&start, &fresh, side, &device);
+    println!("max |Δ output| from the init policy: {from_start:e}; a run without it: {from_fresh:e}");
+    assert!(from_start < 1e-5, "{from_start}");
+    assert!(from_fresh > 1e-3, "{from_fresh}");
+}
+
+#[test]
+fn critic_warmup_updates_leave_the_init_policys_actor_acting_as_it_came() {
+    let device = Device::flex().autodiff();
+    device.seed(9);
+    let cfg0 = tiny();
+    let start = ActorCritic::init(&cfg0.network, &device);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("start.policy");
+    std::fs::write(&path, start.valid().to_weight_file(&cfg0.network, &PolicyMetadata::default()).unwrap()).unwrap();
+    let mut cfg = TrainConfig { init_policy: Some(path), ..cfg0 };
+    cfg.ppo.max_updates = 2;
+    cfg.ppo.critic_warmup_updates = 2;
+    let report = train(&cfg, |m| assert_eq!((m.policy_loss, m.approx_kl), (0.0, 0.0))).unwrap();
+    let warmed = model_of(&report.final_policy, &device);
+    let x = Tensor::<4>::random(
+        [4, 3, cfg.network.input_side(), cfg.network.input_side()],
+        Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    let (a, b) = (start.forward(x.clone()), warmed.forward(x));
+    assert_eq!(largest_difference(a.mean, b.mean), 0.0);
+    assert_eq!(largest_difference(a.log_std, b.log_std), 0.0);
+    let moved = largest_difference(a.value, b.value);
+    assert!(moved > 1e-4, "the critic moved only {moved:e}");
+}
+
+#[test]
+fn an_init_policy_that_does_not_fit_is_refused_by_name() {
+    let device = Device::flex().autodiff();
+    let cfg0 = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    let mut paper = cfg0.network;
+    paper.downsample = 1;
+    let wrong_shape = dir.path().join("paper-input.policy");
+    let bytes = ActorCritic::init(&paper, &device).valid().to_weight_file(&paper, &PolicyMetadata::default()).unwrap();
+    std::fs::write(&wrong_shape, &bytes).unwrap();
+    let corrupt = dir.path().join("corrupt.policy");
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x55;
+    std::fs::write(&corrupt, &flipped).unwrap();
+    let missing = dir.path().join("missing.policy");
+    for (path, why) in [(&wrong_shape, "network shape"), (&corrupt, "not a valid weight file"), (&missing, "")] {
+        let cfg = TrainConfig { init_policy: Some(path.clone()), ..cfg0.clone() };
+        match train(&cfg, |_| {}) {
+            Err(e @ TrainError::InitPolicy { .. }) => {
+                let text = e.to_string();
+                assert!(text.starts_with("init_policy ") && text.contains(why), "{text}");
+            }
+            other => panic!("{} was not refused: {:?}", path.display(), other.map(|r| r.best_return)),
+        }
+    }
+}
+
+#[test]
+fn the_shipped_fine_tuning_config_is_valid() {
+    let cfg = TrainConfig::from_toml(include_str!("../configs/fine_tune.toml")).unwrap();
+    cfg.check().unwrap();
+    assert_eq!((cfg.ppo.critic_warmup_updates, cfg.ppo.initial_log_std), (10, Some(-3.0)));
+    assert_eq!(cfg.sim.obstacle_supersampling, 2, "the DAgger policy's camera");
+}
