@@ -19,7 +19,9 @@
 //!
 //! Iteration 0 is behaviour cloning (the expert drives); iteration i lets the expert drive each
 //! decision with probability 0.5^i and the policy (the runtime, deterministic, through its cage)
-//! otherwise, labels every decision with the expert's plan, aggregates and refits. The expert
+//! otherwise, labels every decision with the expert's action (the one its plan was expanded from:
+//! `imitation::Expert`; until 2026-12-17 it was read back off the plan, a projection up to
+//! 0.027 off), aggregates and refits. The expert
 //! is `BaselineDriver` with a limited sight (it knows obstacles only that far ahead, as the
 //! camera resolves them). Decisions standing still with a standing label are kept at 5 %: they
 //! would otherwise fill the data. The simulator is the quick preset's with 2×2 obstacle
@@ -39,15 +41,16 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_ppo::config::{Preset, TrainConfig};
 use egodrive_ppo::eval::{evaluate_policy, held_out_seeds};
+use egodrive_ppo::imitation::Expert;
 use egodrive_ppo::model::ActorCritic;
 use egodrive_ppo::trainer::network_input;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::dims::{ACTION_DIM, KNOTS};
+use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::network::NetworkShape;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
-use egodrive_shared::{Command, Trajectory, TrajectoryConfig};
+use egodrive_shared::{Command, Trajectory};
 use egodrive_sim::drivers::{BaselineConfig, answer};
-use egodrive_sim::{BaselineDriver, VecEnv, World};
+use egodrive_sim::{VecEnv, World};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -57,22 +60,6 @@ type Error = Box<dyn std::error::Error>;
 /// The binary's allocator (see the dev-dependency's note).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
-/// The action whose expansion passes through `t`'s points at the knot times: the label of an
-/// expert plan (exact for plans built from actions, a projection for the direct braking ones).
-fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
-    let mut a = [0.0; ACTION_DIM];
-    let pts = &t.points;
-    for k in 0..KNOTS {
-        let time = (k + 1) as f32 * cfg.knot_dt;
-        let i = pts.iter().rposition(|p| p.time <= time).unwrap_or(0).min(pts.len() - 2);
-        let (p, q) = (&pts[i], &pts[i + 1]);
-        let u = ((time - p.time) / (q.time - p.time).max(1e-6)).clamp(0.0, 1.0);
-        a[2 * k] = ((p.y + u * (q.y - p.y)) / cfg.lateral_range).clamp(-1.0, 1.0);
-        a[2 * k + 1] = ((p.speed + u * (q.speed - p.speed)) / cfg.speed_range * 2.0 - 1.0).clamp(-1.0, 1.0);
-    }
-    a
-}
 
 /// What agent `i`'s expert plan does: keep the lane, begin a lane change (the plan ends in
 /// another lane and the car is still within 0.5 m of its lane's centre) or continue one.
@@ -294,14 +281,13 @@ fn collect(
     let d = cfg.network.downsample as usize;
     let mut env = VecEnv::new(cfg.sim.clone())?;
     env.reset(seed);
-    let mut teacher = BaselineDriver::new(expert);
+    let mut teacher = Expert::new(expert, cfg.sim.trajectory);
     let mut commands = vec![Command::default(); env.len()];
     let (mut collected, mut ended, mut terminated) = (0, 0, 0);
     while collected < samples {
         for (i, cmd) in commands.iter_mut().enumerate() {
             let obs = env.observations()[i].clone();
-            let plan = teacher.plan(env.world(), i);
-            let label = action_of(&plan, &cfg.sim.trajectory);
+            let (plan, label) = teacher.decide(env.world(), i);
             let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
             if !standing || rng.random_bool(0.05) {
                 data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
@@ -393,7 +379,7 @@ fn diag(path: &str, sight: f32) -> Result<(), Error> {
     let mut env = VecEnv::new(cfg.sim.clone())?;
     env.reset(424242);
     let cruise = std::env::var("CRUISE").ok().and_then(|s| s.parse().ok()).unwrap_or(8.0);
-    let mut teacher = BaselineDriver::new(short_sighted(sight, cruise));
+    let mut teacher = Expert::new(short_sighted(sight, cruise), cfg.sim.trajectory);
     let mut commands = vec![Command::default(); env.len()];
     let lateral = |a: &[f32; ACTION_DIM]| a.iter().step_by(2).map(|v| format!("{v:+.2}")).collect::<Vec<_>>().join(" ");
     let speed = |a: &[f32; ACTION_DIM]| {
@@ -407,7 +393,7 @@ fn diag(path: &str, sight: f32) -> Result<(), Error> {
     for step in 0..cfg.sim.max_episode_steps {
         for (i, cmd) in commands.iter_mut().enumerate() {
             let obs = env.observations()[i].clone();
-            let label = action_of(&teacher.plan(env.world(), i), &cfg.sim.trajectory);
+            let label = teacher.label(env.world(), i);
             let status = runtime.step(&obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
             if i == 0 && step % 10 == 0 {
                 let a = &env.agents()[0];

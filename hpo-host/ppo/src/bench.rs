@@ -60,6 +60,7 @@ pub fn update_throughput(
         beta: 1e-3,
         ratio: RatioMode::PerDimension,
         critic_only: false,
+        imitation_weight: 0.0,
     };
     let mut step = || {
         // The minibatch was built for this learner's input side.

@@ -18,6 +18,8 @@ pub struct Step {
     pub value: f32,
     /// Reward received.
     pub reward: f32,
+    /// The scripted expert's action for this decision's state, when imitation is on.
+    pub expert_action: Option<[f32; ACTION_DIM]>,
 }
 
 /// A step with its learning targets, ready for the update.
@@ -111,7 +113,14 @@ mod tests {
     use super::*;
 
     fn step(reward: f32, value: f32) -> Step {
-        Step { input: vec![], action: [0.0; ACTION_DIM], log_prob: [0.0; ACTION_DIM], value, reward }
+        Step {
+            input: vec![],
+            action: [0.0; ACTION_DIM],
+            log_prob: [0.0; ACTION_DIM],
+            value,
+            reward,
+            expert_action: None,
+        }
     }
 
     #[test]

@@ -114,6 +114,10 @@ pub struct TrainConfig {
     /// `network`. A resumed run continues from its checkpoint and does not read it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub init_policy: Option<std::path::PathBuf>,
+    /// A scripted expert labelling every decision, and a behaviour-cloning term in the loss
+    /// whose weight decays update by update (`imitation`). Unset by default: plain PPO.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub imitation: Option<crate::imitation::ImitationConfig>,
 }
 
 impl Default for TrainConfig {
@@ -201,6 +205,7 @@ impl TrainConfig {
                 sim: training_sim(SimConfig::default()),
                 limits: training_limits(&SimConfig::default()),
                 init_policy: None,
+                imitation: None,
             },
             Preset::Quick => Self {
                 seed: 1,
@@ -223,6 +228,7 @@ impl TrainConfig {
                 sim: training_sim(SimConfig { max_episode_steps: 600, ..SimConfig::default() }),
                 limits: training_limits(&SimConfig::default()),
                 init_policy: None,
+                imitation: None,
             },
             Preset::QuickTrial => {
                 let mut c = Self::preset(Preset::Quick);
@@ -317,6 +323,9 @@ impl TrainConfig {
             && !(crate::model::LOG_STD_RANGE.0..=crate::model::LOG_STD_RANGE.1).contains(&l)
         {
             return bad("ppo.initial_log_std", "must be within the clamp range of log σ, [-20, 2]");
+        }
+        if let Some(Err((key, reason))) = self.imitation.as_ref().map(|i| i.check()) {
+            return bad(key, reason);
         }
         if let Err(e) = self.network.validate() {
             return Err(ConfigError { key: "network", reason: format!("{e:?}") });

@@ -17,7 +17,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
-use crate::loss::{RatioMode, Targets, ppo_loss, value_only_loss};
+use crate::loss::{RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
 use crate::model::ActorCritic;
 
 /// One minibatch's samples, as flat row-major host buffers.
@@ -35,6 +35,8 @@ pub struct Minibatch {
     returns: Vec<f32>,
     /// Values when acting, `[len]`.
     old_values: Vec<f32>,
+    /// The expert's actions, `[len, 12]`, when every sample has one (imitation).
+    expert_actions: Vec<f32>,
 }
 
 /// A minibatch whose images do not match the learner's network input.
@@ -59,6 +61,7 @@ impl Minibatch {
             advantages: Vec::with_capacity(samples),
             returns: Vec::with_capacity(samples),
             old_values: Vec::with_capacity(samples),
+            expert_actions: Vec::new(),
         }
     }
 
@@ -82,6 +85,12 @@ impl Minibatch {
         self.old_values.push(value);
     }
 
+    /// Appends the expert's action for the sample pushed last. The imitation term is formed
+    /// only when every sample has one.
+    pub fn push_expert_action(&mut self, action: &[f32; ACTION_DIM]) {
+        self.expert_actions.extend(action);
+    }
+
     /// Samples in the minibatch.
     pub fn len(&self) -> usize {
         self.advantages.len()
@@ -93,7 +102,7 @@ impl Minibatch {
     }
 
     /// The images of samples `rows` (host pixels) and their targets as tensors.
-    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (&[f32], Targets) {
+    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (&[f32], Targets, Option<Tensor<2>>) {
         let b = rows.len();
         let px = 3 * side * side;
         let images = &self.images[rows.start * px..rows.end * px];
@@ -108,7 +117,10 @@ impl Minibatch {
             returns: Tensor::from_data(TensorData::new(slice(&self.returns, 1), [b]), device),
             old_values: Tensor::from_data(TensorData::new(slice(&self.old_values, 1), [b]), device),
         };
-        (images, t)
+        let expert = (self.expert_actions.len() == self.len() * ACTION_DIM).then(|| {
+            Tensor::from_data(TensorData::new(slice(&self.expert_actions, ACTION_DIM), [b, ACTION_DIM]), device)
+        });
+        (images, t, expert)
     }
 }
 
@@ -125,6 +137,8 @@ pub struct StepLoss {
     pub approx_kl: f32,
     /// Share of ratios outside [1 − ε, 1 + ε].
     pub clip_fraction: f32,
+    /// The imitation term before its weight ([`imitation_loss`]); 0 without expert actions.
+    pub imitation: f32,
 }
 
 /// The schedules' values in force for a step.
@@ -141,6 +155,10 @@ pub struct StepSettings {
     /// Train the critic's own layers only, on [`value_only_loss`]: the shared encoder, the
     /// actor and log σ keep their weights (the critic warm-up).
     pub critic_only: bool,
+    /// Weight of the imitation term ([`imitation_loss`]) in the loss; it is formed only when
+    /// this is positive and the minibatch carries expert actions, and never in critic-only
+    /// steps.
+    pub imitation_weight: f32,
 }
 
 /// The actor-critic and its Adam state.
@@ -193,10 +211,17 @@ impl Learner {
             let (b, weight) = (rows.len(), rows.len() as f32 / n as f32);
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
-            let (images, t) = batch.shard(rows, side, device);
+            let (images, t, expert) = batch.shard(rows, side, device);
             let out = model.forward_pixels(images, b, side, device);
-            let loss =
+            let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
+            let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
+            let mut loss =
                 if s.critic_only { value_only_loss(out, t) } else { ppo_loss(out, t, s.epsilon, s.beta, s.ratio) };
+            let mut imitation = 0.0;
+            if let Some(bc) = bc {
+                imitation = bc.clone().detach().into_scalar::<f32>();
+                loss.total = loss.total + bc.mul_scalar(s.imitation_weight);
+            }
             // Weighted by its share: the shards' gradients sum to the whole minibatch's.
             let mut all = loss.total.mul_scalar(weight).backward();
             let grads = if s.critic_only {
@@ -211,6 +236,7 @@ impl Learner {
                 entropy: loss.entropy * weight,
                 approx_kl: loss.approx_kl * weight,
                 clip_fraction: loss.clip_fraction * weight,
+                imitation: imitation * weight,
             };
             (grads, parts)
         };
@@ -240,6 +266,7 @@ impl Learner {
             loss.entropy += parts.entropy;
             loss.approx_kl += parts.approx_kl;
             loss.clip_fraction += parts.clip_fraction;
+            loss.imitation += parts.imitation;
         }
         Ok((sum.grads(), loss))
     }

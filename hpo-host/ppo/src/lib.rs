@@ -7,6 +7,7 @@
 //! - [`bench`]: update and end-to-end training throughput probes;
 //! - [`config`]: [`TrainConfig`] from TOML, with the `quick` and `paper` presets;
 //! - [`exploration`]: the seeded, optionally time-correlated noise of sampled actions;
+//! - [`imitation`]: a scripted expert's labels and the behaviour-cloning term kept in the loss;
 //! - [`eval`]: the deterministic policy on held-out seeds ([`eval::evaluate_policy`]);
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
 //! - [`model`]: the [`ActorCritic`] in burn, with weight-file import and export;
@@ -27,6 +28,7 @@ pub mod config;
 pub mod eval;
 pub mod exploration;
 pub mod gae;
+pub mod imitation;
 pub mod ipc;
 pub mod learner;
 pub mod loss;

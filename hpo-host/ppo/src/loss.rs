@@ -72,6 +72,17 @@ pub fn value_only_loss(out: ActorCriticOutput, t: Targets) -> PpoLoss {
     }
 }
 
+/// The behaviour-cloning term of [`imitation`](crate::imitation): the Gaussian negative
+/// log-likelihood of the expert's actions under the policy, in the mean only (σ detached, so
+/// imitation does not shrink exploration), ½·((a* − μ)/σ)², averaged over samples and
+/// dimensions as the per-dimension surrogate is. Dividing by σ² keeps its gradient in the
+/// surrogate's units whatever log σ is; a plain squared error would vanish beside the
+/// surrogate at log σ = −3.
+pub fn imitation_loss(mean: Tensor<2>, log_std: Tensor<1>, expert: Tensor<2>) -> Tensor<1> {
+    let std = log_std.detach().exp().unsqueeze_dim::<2>(0);
+    ((expert - mean) / std).square().mean().mul_scalar(0.5)
+}
+
 /// The PPO loss for one minibatch.
 pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mode: RatioMode) -> PpoLoss {
     let logp = log_prob(t.actions, out.mean, out.log_std.clone());

@@ -7,7 +7,7 @@
 use egodrive_runtime::{Mode, Runtime};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::{Command, Observation};
-use egodrive_sim::{AgentStep, SimConfig, VecEnv};
+use egodrive_sim::{AgentStep, SimConfig, VecEnv, World};
 
 use crate::trainer::TrainError;
 
@@ -26,6 +26,12 @@ pub trait Rollout {
 
     /// Each agent's current observation (agent order).
     fn observations(&self) -> &[Observation];
+
+    /// The simulated world itself, where it is in this process: a scripted expert labels
+    /// decisions from it (`imitation`). None over a transport.
+    fn world(&self) -> Option<&World> {
+        None
+    }
 
     /// One decision for every agent: the runtime acts in sampled mode on the current
     /// observation with `noise[i]`, the world executes the commands. Returns the commands
@@ -70,6 +76,10 @@ impl Rollout for InProcess {
 
     fn observations(&self) -> &[Observation] {
         self.env.observations()
+    }
+
+    fn world(&self) -> Option<&World> {
+        Some(self.env.world())
     }
 
     fn act_and_step(

@@ -11,6 +11,7 @@
 
 use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, SafetyRule};
 use egodrive_shared::{NetworkShape, WeightFile};
@@ -21,6 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages};
 use crate::config::TrainConfig;
 use crate::exploration::ExplorationNoise;
+use crate::imitation::Expert;
 use crate::learner::{Learner, Minibatch, StepSettings};
 use crate::model::ActorCritic;
 use crate::rollout::{InProcess, Rollout};
@@ -58,6 +60,9 @@ pub enum TrainError {
     /// A minibatch did not match the network (a bug, reported rather than a panic).
     #[error("learner: {0}")]
     Shape(#[from] crate::learner::ShapeError),
+    /// Imitation needs the simulated world in this process (a scripted expert reads it).
+    #[error("imitation needs the in-process simulator; this rollout does not expose its world")]
+    ImitationNeedsWorld,
     /// A truncated step came without its final observation.
     #[error("a truncated episode of agent {agent} carried no final observation")]
     MissingFinalObservation {
@@ -141,6 +146,13 @@ pub struct UpdateMetrics {
     pub reject_rate: f32,
     pub intervention_rate: f32,
     pub steps_per_second: f32,
+    /// The imitation term (before its weight) averaged over the update's minibatches; 0 when
+    /// imitation is off.
+    #[serde(default)]
+    pub imitation_loss: f32,
+    /// The imitation term's weight in this update.
+    #[serde(default)]
+    pub imitation_weight: f32,
 }
 
 /// CHW bytes of the network input (nearest-neighbour downsampling, like the runtime).
@@ -157,6 +169,17 @@ pub fn network_input(obs: &Observation, downsample: usize) -> Vec<u8> {
         }
     }
     out
+}
+
+/// The imitation term's weight at `update`: 0 without imitation and during the critic
+/// warm-up, whose updates train the critic alone; the decay counts from the first update
+/// after it.
+fn imitation_weight(cfg: &TrainConfig, update: usize) -> f32 {
+    let warmup = cfg.ppo.critic_warmup_updates;
+    match &cfg.imitation {
+        Some(i) if update >= warmup => i.weight_at(update - warmup),
+        _ => 0.0,
+    }
 }
 
 /// Trains a policy with `cfg` in this process; `on_update` sees each update's metrics as they come.
@@ -261,6 +284,10 @@ pub fn train_with(
     let mut policy_bytes = export(learner.model(), start)?;
     // Carried across updates: an episode's noise does not restart at an update boundary.
     let mut noise = ExplorationNoise::new(n, p.noise_correlation);
+    let mut expert = cfg.imitation.as_ref().map(|i| Expert::new(i.expert(), cfg.sim.trajectory));
+    if expert.is_some() && rollout.world().is_none() {
+        return Err(TrainError::ImitationNeedsWorld);
+    }
     for update in start..p.max_updates {
         let started = std::time::Instant::now();
         let weights = AlignedBytes::from_slice(&policy_bytes);
@@ -276,10 +303,16 @@ pub fn train_with(
         };
         while buffer.len() < buffer_size {
             let inputs: Vec<Vec<u8>> = rollout.observations().iter().map(|obs| network_input(obs, d)).collect();
+            // Labelled on the state the observations show, before the step.
+            let labels: Vec<Option<[f32; ACTION_DIM]>> = match (&mut expert, rollout.world()) {
+                (Some(e), Some(world)) => (0..n).map(|i| Some(e.label(world, i))).collect(),
+                _ => vec![None; n],
+            };
             let (cmds, steps) = rollout.act_and_step(&mut rt, noise.next(&mut rng))?;
             let (cmds, steps) = (cmds.to_vec(), steps.to_vec());
             env_steps += n as u64;
-            for (i, ((st, input), cmd)) in steps.iter().zip(inputs).zip(&cmds).enumerate() {
+            for (i, (((st, input), cmd), expert_action)) in steps.iter().zip(inputs).zip(&cmds).zip(labels).enumerate()
+            {
                 decisions += 1;
                 // Clamping the sampled action is routine; any other rule acting is an intervention.
                 let mut flags = cmd.safety.flags;
@@ -310,8 +343,14 @@ pub fn train_with(
                     lengths.push(st.episode_steps as f32);
                 }
                 let c = &cmd.policy;
-                let step =
-                    Step { input, action: c.raw_action, log_prob: c.log_prob, value: c.value, reward: st.reward };
+                let step = Step {
+                    input,
+                    action: c.raw_action,
+                    log_prob: c.log_prob,
+                    value: c.value,
+                    reward: st.reward,
+                    expert_action,
+                };
                 seg.push(i, step, boundary, next_value, &mut buffer);
             }
         }
@@ -323,9 +362,10 @@ pub fn train_with(
             beta: beta_now as f32,
             ratio: p.ratio,
             critic_only: update < p.critic_warmup_updates,
+            imitation_weight: imitation_weight(cfg, update),
         };
         let mut idx: Vec<usize> = (0..buffer.len()).collect();
-        let mut sums = [0.0f32; 5];
+        let mut sums = [0.0f32; 6];
         let mut batches = 0.0f32;
         for _ in 0..p.num_epoch {
             idx.shuffle(&mut rng);
@@ -337,17 +377,19 @@ pub fn train_with(
                 for e in chunk.iter().filter_map(|&k| buffer.get(k)) {
                     let st = &e.step;
                     minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
+                    if let Some(a) = &st.expert_action {
+                        minibatch.push_expert_action(a);
+                    }
                 }
                 let loss = learner.step(&minibatch, settings)?;
-                for (s, v) in
-                    sums.iter_mut().zip([loss.policy, loss.value, loss.entropy, loss.approx_kl, loss.clip_fraction])
-                {
+                let parts = [loss.policy, loss.value, loss.entropy, loss.approx_kl, loss.clip_fraction, loss.imitation];
+                for (s, v) in sums.iter_mut().zip(parts) {
                     *s += v;
                 }
                 batches += 1.0;
             }
         }
-        let [pl, vl, ent, kl, cf] = sums.map(|s| s / batches.max(1.0));
+        let [pl, vl, ent, kl, cf, il] = sums.map(|s| s / batches.max(1.0));
         let mean = |v: &[f32]| if v.is_empty() { f32::NAN } else { v.iter().sum::<f32>() / v.len() as f32 };
         let mr = mean(&returns);
         let sr = if returns.len() > 1 {
@@ -374,6 +416,8 @@ pub fn train_with(
             reject_rate: rejects as f32 / decisions.max(1) as f32,
             intervention_rate: interventions as f32 / decisions.max(1) as f32,
             steps_per_second: buffer.len() as f32 / started.elapsed().as_secs_f32(),
+            imitation_loss: il,
+            imitation_weight: settings.imitation_weight,
         };
         log::info!("update {update}: mean return {mr:.2} over {} episodes", returns.len());
         report.metrics.push(m);

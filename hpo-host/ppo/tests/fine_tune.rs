@@ -4,20 +4,14 @@
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use egodrive_ppo::trainer::TrainError;
-use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};
+mod common;
+
+use egodrive_ppo::{ActorCritic, TrainConfig, train};
 use egodrive_shared::WeightFile;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 
 fn tiny() -> TrainConfig {
-    let mut cfg = TrainConfig::preset(Preset::Quick);
-    cfg.sim.agents = 2;
-    cfg.sim.max_episode_steps = 20;
-    cfg.ppo.batch_size = 32;
-    cfg.ppo.buffer_size = 64;
-    cfg.ppo.time_horizon = 16;
-    cfg.ppo.num_epoch = 1;
-    cfg.ppo.max_updates = 1;
-    cfg
+    common::tiny_run(1)
 }
 
 fn model_of(bytes: &[u8], device: &Device) -> ActorCritic {
@@ -117,9 +111,14 @@ fn an_init_policy_that_does_not_fit_is_refused_by_name() {
 }
 
 #[test]
-fn the_shipped_fine_tuning_config_is_valid() {
+fn the_shipped_fine_tuning_configs_are_valid() {
     let cfg = TrainConfig::from_toml(include_str!("../configs/fine_tune.toml")).unwrap();
     cfg.check().unwrap();
     assert_eq!((cfg.ppo.critic_warmup_updates, cfg.ppo.initial_log_std), (10, Some(-3.0)));
     assert_eq!(cfg.sim.obstacle_supersampling, 2, "the DAgger policy's camera");
+    assert!(cfg.imitation.is_none());
+    let with = TrainConfig::from_toml(include_str!("../configs/imitation.toml")).unwrap();
+    with.check().unwrap();
+    assert_eq!(TrainConfig { imitation: None, ..with.clone() }, cfg, "imitation.toml is fine_tune.toml and a section");
+    assert_eq!(with.imitation.map(|i| (i.weight, i.decay, i.sight, i.cruise_speed)), Some((1.0, 0.97, 25.0, 8.0)));
 }

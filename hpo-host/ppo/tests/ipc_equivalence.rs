@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use egodrive_ipc::{Domain, RuntimeSettings};
 use egodrive_ppo::ipc::{IpcOptions, IpcRollout};
-use egodrive_ppo::{Preset, TrainConfig, UpdateMetrics, train, train_with};
+mod common;
+
+use egodrive_ppo::{TrainConfig, UpdateMetrics, train, train_with};
 
 /// Builds the two binaries the test spawns (a no-op when they are fresh) and returns their folder.
 fn bin_dir() -> &'static PathBuf {
@@ -35,16 +37,8 @@ fn bin_dir() -> &'static PathBuf {
 }
 
 fn tiny() -> TrainConfig {
-    let mut cfg = TrainConfig::preset(Preset::Quick);
+    let mut cfg = common::tiny_run(3);
     cfg.seed = 5;
-    cfg.sim.agents = 2;
-    // Short episodes, so time-outs (bootstrapped with the final observation) happen.
-    cfg.sim.max_episode_steps = 20;
-    cfg.ppo.batch_size = 32;
-    cfg.ppo.buffer_size = 64;
-    cfg.ppo.time_horizon = 16;
-    cfg.ppo.num_epoch = 1;
-    cfg.ppo.max_updates = 3;
     cfg.ppo.patience = 100;
     cfg
 }

@@ -41,6 +41,7 @@ fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
         beta: 1e-2,
         ratio: RatioMode::PerDimension,
         critic_only: false,
+        imitation_weight: 0.0,
     };
     let model = ActorCritic::init(&shape, &device);
     let export =
@@ -99,8 +100,14 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
         batch.push(&vec![7u8; 3 * side * side - 1], &[0.0; 12], &[0.0; 12], 1.0, 1.0, 0.0);
     }
     let before = learner.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap();
-    let settings =
-        StepSettings { learning_rate: 1e-3, epsilon: 0.2, beta: 1e-2, ratio: RatioMode::Joint, critic_only: false };
+    let settings = StepSettings {
+        learning_rate: 1e-3,
+        epsilon: 0.2,
+        beta: 1e-2,
+        ratio: RatioMode::Joint,
+        critic_only: false,
+        imitation_weight: 0.0,
+    };
     let err = learner.step(&batch, settings).unwrap_err();
     assert_eq!(err.samples, 2);
     assert!(err.to_string().contains("image values"), "{err}");
@@ -133,6 +140,7 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         beta: 1e-2,
         ratio: RatioMode::PerDimension,
         critic_only: false,
+        imitation_weight: 0.0,
     };
     let model = ActorCritic::init(&shape, &device);
     let mut learners: Vec<Learner> = [1, 2].map(|k| Learner::new(model.clone(), 1e-8, k, side, &device)).into();
@@ -182,6 +190,7 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
         beta: 1e-2,
         ratio: RatioMode::PerDimension,
         critic_only: true,
+        imitation_weight: 0.0,
     };
     let mut learner = Learner::new(ActorCritic::init(&shape, &device), 1e-8, 2, side, &device);
     let weights =

@@ -303,11 +303,20 @@ impl BaselineDriver {
 
     /// The baseline's trajectory for agent `agent` (ego frame of its current observation).
     pub fn plan(&mut self, world: &World, agent: usize) -> Trajectory {
+        self.plan_with_action(world, agent).0
+    }
+
+    /// The baseline's trajectory for agent `agent`, and the action it expanded it from, when
+    /// it came from the runtime's action expansion (None for the plans it builds directly:
+    /// braking, and manoeuvres the spline cannot express). Imitation labels with that action:
+    /// reading it back off the trajectory at the knot times is only a projection, off by up
+    /// to 0.027 of the range on 1,500 of its plans (hpo-host/ppo/tests/imitation.rs).
+    pub fn plan_with_action(&mut self, world: &World, agent: usize) -> (Trajectory, Option<[f32; ACTION_DIM]>) {
         let n = world.agents().len();
         if self.lanes.len() != n {
             self.lanes = vec![None; n];
         }
-        let Some(me) = world.agents().get(agent) else { return Trajectory::default() };
+        let Some(me) = world.agents().get(agent) else { return (Trajectory::default(), None) };
         // A new episode forgets the lane.
         if me.episode.steps == 0
             && let Some(slot) = self.lanes.get_mut(agent)
@@ -336,7 +345,7 @@ impl BaselineDriver {
         let path = LateralPath { d0: me.frenet.d, m0, goal, length: base_len };
         let (v_target, stop_within) = self.target_speed(world, agent, &path);
         let braking = v_target < v0 - 0.5;
-        let mut last = Trajectory::default();
+        let (mut last, mut last_action) = (Trajectory::default(), None);
         // The direct builder: braking tries it first (the action expansion's ramps end in a
         // jerk spike where they meet the target, which caps its braking near a stop); otherwise
         // it is the fallback when the runtime's spline cannot express the manoeuvre within the
@@ -349,7 +358,7 @@ impl BaselineDriver {
             self.direct_plans += 1;
             let t = direct();
             if check(&t, v0, limits).is_ok() {
-                return t;
+                return (t, None);
             }
             last = t;
         }
@@ -377,9 +386,9 @@ impl BaselineDriver {
                     action[2 * k] = (y / cfg.lateral_range).clamp(-1.0, 1.0);
                     action[2 * k + 1] = (speeds[k + 1] / cfg.speed_range * 2.0 - 1.0).clamp(-1.0, 1.0);
                 }
-                last = expand(&action, v0, cfg);
+                (last, last_action) = (expand(&action, v0, cfg), Some(action));
                 if check(&last, v0, limits).is_ok() {
-                    return last;
+                    return (last, last_action);
                 }
             }
         }
@@ -387,11 +396,11 @@ impl BaselineDriver {
             self.direct_plans += 1;
             let t = direct();
             if check(&t, v0, limits).is_ok() {
-                return t;
+                return (t, None);
             }
         }
         log::debug!("baseline agent {agent}: no candidate passed the controller check");
-        last
+        (last, last_action)
     }
 }
 

@@ -1,0 +1,136 @@
+//! Imitation kept in the PPO loss: a scripted expert labels every decision the policy reaches,
+//! and a behaviour-cloning term pulls the policy's mean toward its plan while PPO optimises the
+//! reward (DAPG's augmented loss, Rajeswaran et al. 2018, with DAgger's labels of the learner's
+//! own states, Ross et al. 2011, instead of a fixed demonstration set).
+//!
+//! Why: PPO fine-tuning of an imitated policy gives its lane changes up before their reward is
+//! seen (README, "Fine-tuning the imitated policy"); the term keeps them while its weight
+//! decays, so PPO takes over from a policy that still passes obstacles.
+
+use egodrive_shared::dims::{ACTION_DIM, KNOTS};
+use egodrive_shared::{Trajectory, TrajectoryConfig};
+use egodrive_sim::drivers::BaselineConfig;
+use egodrive_sim::{BaselineDriver, World};
+use serde::{Deserialize, Serialize};
+
+/// The `[imitation]` section of a training config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImitationConfig {
+    /// Weight w₀ of the imitation term at the first update. Default 1: the term's gradient
+    /// per sample is then of the surrogate's size (both are in units of σ²).
+    pub weight: f32,
+    /// Factor by which the weight shrinks each update (DAPG's λ₁), in (0, 1]. Default 0.97,
+    /// so the term is 2.6 % of its start after 120 updates.
+    pub decay: f32,
+    /// How far ahead of its front the expert knows of obstacles and cars, m (what the camera
+    /// resolves). Default 25.
+    pub sight: f32,
+    /// The expert's cruise speed, m/s. Default 8.
+    pub cruise_speed: f32,
+}
+
+impl Default for ImitationConfig {
+    fn default() -> Self {
+        Self { weight: 1.0, decay: 0.97, sight: 25.0, cruise_speed: 8.0 }
+    }
+}
+
+impl ImitationConfig {
+    /// The term's weight at `update`: w₀·λ₁^update.
+    pub fn weight_at(&self, update: usize) -> f32 {
+        self.weight * self.decay.powi(update.min(i32::MAX as usize) as i32)
+    }
+
+    /// The first bad key, if any, and why.
+    pub fn check(&self) -> Result<(), (&'static str, &'static str)> {
+        if !(self.weight >= 0.0 && self.weight.is_finite()) {
+            return Err(("imitation.weight", "must be non-negative and finite"));
+        }
+        if !(self.decay > 0.0 && self.decay <= 1.0) {
+            return Err(("imitation.decay", "must be in (0, 1]"));
+        }
+        if !(self.sight > 0.0) {
+            return Err(("imitation.sight", "must be positive"));
+        }
+        if !(self.cruise_speed > 0.0 && self.cruise_speed.is_finite()) {
+            return Err(("imitation.cruise_speed", "must be positive and finite"));
+        }
+        Ok(())
+    }
+
+    /// The expert's tuning: the baseline with this sight and cruise speed, as the DAgger
+    /// example's default expert (`examples/dagger.rs`).
+    pub fn expert(&self) -> BaselineConfig {
+        BaselineConfig { sight: self.sight, cruise_speed: self.cruise_speed, ..BaselineConfig::default() }
+    }
+}
+
+/// The scripted expert that labels decisions with actions.
+#[derive(Debug)]
+pub struct Expert {
+    driver: BaselineDriver,
+    trajectory: TrajectoryConfig,
+}
+
+impl Expert {
+    /// An expert with `config`, labelling in the action space of `trajectory`.
+    pub fn new(config: BaselineConfig, trajectory: TrajectoryConfig) -> Self {
+        Self { driver: BaselineDriver::new(config), trajectory }
+    }
+
+    /// The expert's plan for agent `agent` in `world` as it is now (the state its current
+    /// observation shows) and its label: the action the plan was expanded from, or, for the
+    /// plans the baseline builds directly (braking), the action read back off the plan
+    /// ([`action_of`]).
+    pub fn decide(&mut self, world: &World, agent: usize) -> (Trajectory, [f32; ACTION_DIM]) {
+        let (plan, action) = self.driver.plan_with_action(world, agent);
+        let label = action.unwrap_or_else(|| action_of(&plan, &self.trajectory));
+        (plan, label)
+    }
+
+    /// The expert's label alone ([`decide`](Self::decide)).
+    pub fn label(&mut self, world: &World, agent: usize) -> [f32; ACTION_DIM] {
+        self.decide(world, agent).1
+    }
+}
+
+/// The action read off a trajectory: its lateral offset and speed at the knot times. A
+/// projection, not the inverse of the expansion: the expansion places each knot at the
+/// distance its speed profile covers, so a plan expanded from an action reads back up to 0.027
+/// of the range away from it on the expert's plans (`tests/imitation.rs`; 0.06 for random
+/// actions). For plans that came from no action.
+pub fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
+    let mut a = [0.0; ACTION_DIM];
+    let pts = &t.points;
+    for k in 0..KNOTS {
+        let time = (k + 1) as f32 * cfg.knot_dt;
+        let i = pts.iter().rposition(|p| p.time <= time).unwrap_or(0).min(pts.len() - 2);
+        let (p, q) = (&pts[i], &pts[i + 1]);
+        let u = ((time - p.time) / (q.time - p.time).max(1e-6)).clamp(0.0, 1.0);
+        a[2 * k] = ((p.y + u * (q.y - p.y)) / cfg.lateral_range).clamp(-1.0, 1.0);
+        a[2 * k + 1] = ((p.speed + u * (q.speed - p.speed)) / cfg.speed_range * 2.0 - 1.0).clamp(-1.0, 1.0);
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_weight_decays_geometrically() {
+        let c = ImitationConfig { weight: 2.0, decay: 0.5, ..ImitationConfig::default() };
+        assert_eq!([c.weight_at(0), c.weight_at(1), c.weight_at(3)], [2.0, 1.0, 0.25]);
+        assert_eq!(ImitationConfig { decay: 1.0, ..c.clone() }.weight_at(10_000), 2.0);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let ok = ImitationConfig::default();
+        assert!(ok.check().is_ok());
+        assert_eq!(ImitationConfig { decay: 0.0, ..ok.clone() }.check().unwrap_err().0, "imitation.decay");
+        assert_eq!(ImitationConfig { weight: -1.0, ..ok.clone() }.check().unwrap_err().0, "imitation.weight");
+        assert_eq!(ImitationConfig { sight: f32::NAN, ..ok }.check().unwrap_err().0, "imitation.sight");
+    }
+}
