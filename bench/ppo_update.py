@@ -9,6 +9,7 @@ which runs both in the same session.
 import argparse
 import json
 import math
+import statistics
 import time
 
 import torch
@@ -76,14 +77,18 @@ def main():
 
     for _ in range(2):
         step()
+    times = []
     t = time.perf_counter()
     for _ in range(a.iterations):
+        t0 = time.perf_counter()
         step()
+        times.append((time.perf_counter() - t0) * 1e3)
     secs = time.perf_counter() - t
     print(json.dumps({
         "framework": f"pytorch {torch.__version__}", "threads": a.threads, "input_side": a.side,
         "hidden": a.hidden, "batch": b, "iterations": a.iterations,
         "samples_per_second": b * a.iterations / secs, "ms_per_minibatch": secs * 1e3 / a.iterations,
+        "median_ms": statistics.median(times), "min_ms": min(times),
     }))
 
 

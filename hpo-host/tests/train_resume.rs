@@ -112,4 +112,12 @@ fn a_killed_training_run_resumes_from_its_checkpoint() {
     assert_eq!(report["episodes"], 4, "2 seeds × 2 agents");
     assert_eq!(report["seeds"][0], 1_000_000);
     assert!(report["mean_return"].as_f64().is_some_and(f64::is_finite));
+    // What the cage did: a share of decisions for every rule, and the interventions among them.
+    let rules = report["safety_rules"].as_object().expect("safety_rules is an object");
+    assert_eq!(rules.len(), 15, "{rules:?}");
+    let share = |v: &serde_json::Value| v.as_f64().filter(|s| (0.0..=1.0).contains(s));
+    assert!(rules.values().all(|v| share(v).is_some()), "{rules:?}");
+    let interventions = share(&report["intervention_rate"]).expect("intervention_rate in [0, 1]");
+    let largest_but_clamp = rules.iter().filter(|(k, _)| *k != "ActionClamped").filter_map(|(_, v)| v.as_f64());
+    assert!(largest_but_clamp.fold(0.0, f64::max) <= interventions + 1e-6, "{report}");
 }

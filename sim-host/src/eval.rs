@@ -1,8 +1,13 @@
 //! Episode statistics of a driver: lap completion, collisions and returns.
 
+use egodrive_shared::{SafetyFlags, SafetyRule};
+
 use crate::drivers::Driver;
 use crate::env::VecEnv;
 use crate::error::SimError;
+
+/// Number of safety-cage rules, the length of [`EpisodeRecord::safety_rules`].
+pub const SAFETY_RULES: usize = SafetyRule::ALL.len();
 
 /// How one episode went.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,6 +38,17 @@ pub struct EpisodeRecord {
     pub distance: f32,
     /// Mean disturbance rating D ∈ [0, 10] of the episode's decisions (comfort; 0 is best).
     pub mean_disturbance: f32,
+    /// Decisions in which each safety-cage rule acted on the driver's command, in
+    /// [`SafetyRule::ALL`] order (all zero for drivers that bypass the cage).
+    pub safety_rules: [u32; SAFETY_RULES],
+    /// Decisions in which any rule but [`SafetyRule::ActionClamped`] acted (clamping the
+    /// action into range is routine; the training metrics count interventions the same way).
+    pub interventions: u32,
+}
+
+/// Whether `flags` record an intervention: any rule but the routine clamp of the action.
+pub fn is_intervention(flags: SafetyFlags) -> bool {
+    flags.0 & !(SafetyRule::ActionClamped as u32) != 0
 }
 
 /// Episodes of a driver and their summary.
@@ -86,6 +102,23 @@ impl EvalSummary {
         if steps == 0 { 0.0 } else { rejected as f32 / steps as f32 }
     }
 
+    /// Share of decisions in which the safety cage intervened ([`is_intervention`]).
+    pub fn intervention_rate(&self) -> f32 {
+        self.decision_share(|e| e.interventions)
+    }
+
+    /// Share of decisions in which `rule` acted.
+    pub fn rule_rate(&self, rule: SafetyRule) -> f32 {
+        let index = SafetyRule::ALL.iter().position(|r| *r == rule).unwrap_or(0);
+        self.decision_share(|e| e.safety_rules.get(index).copied().unwrap_or(0))
+    }
+
+    fn decision_share(&self, count: impl Fn(&EpisodeRecord) -> u32) -> f32 {
+        let steps: u64 = self.episodes.iter().map(|e| e.steps as u64).sum();
+        let counted: u64 = self.episodes.iter().map(|e| count(e) as u64).sum();
+        if steps == 0 { 0.0 } else { counted as f32 / steps as f32 }
+    }
+
     fn share(&self, f: impl Fn(&EpisodeRecord) -> bool) -> f32 {
         if self.episodes.is_empty() {
             return 0.0;
@@ -127,13 +160,20 @@ pub fn evaluate_to(
         let mut lap_step: Vec<Option<u32>> = vec![None; n];
         let mut disturbance = vec![0.0f64; n];
         let mut distance = vec![0.0f64; n];
+        let mut rules = vec![[0u32; SAFETY_RULES]; n];
+        let mut interventions = vec![0u32; n];
         while done.iter().any(|d| !d) {
             let commands = driver.commands(env);
             let steps = env.step(&commands)?;
-            for (i, step) in steps.iter().enumerate() {
+            for (i, (step, command)) in steps.iter().zip(&commands).enumerate() {
                 if done[i] {
                     continue;
                 }
+                let flags = command.safety.flags;
+                for (count, rule) in rules[i].iter_mut().zip(SafetyRule::ALL) {
+                    *count += u32::from(flags.contains(rule));
+                }
+                interventions[i] += u32::from(is_intervention(flags));
                 disturbance[i] += step.disturbance as f64;
                 distance[i] += step.progress as f64;
                 let clean = !step.collided && !step.off_road;
@@ -156,6 +196,8 @@ pub fn evaluate_to(
                         laps: step.laps_completed,
                         distance: distance[i] as f32,
                         mean_disturbance: (disturbance[i] / step.episode_steps.max(1) as f64) as f32,
+                        safety_rules: rules[i],
+                        interventions: interventions[i],
                     });
                 }
             }

@@ -1,7 +1,7 @@
 //! The scripted baseline proves the world drivable; uniform random actions do not drive.
 //! Full-episode figures over more seeds: `egodrive-sim eval --seeds 20 [--driver random]`.
 
-use egodrive_sim::drivers::BaselineConfig;
+use egodrive_sim::drivers::{BaselineConfig, Driver};
 use egodrive_sim::eval::{EvalSummary, Horizon, evaluate_to};
 use egodrive_sim::{BaselineDriver, RandomDriver, SimConfig, VecEnv};
 
@@ -81,4 +81,56 @@ fn the_sight_limited_yardstick_passes_what_it_sees_at_6_5_m_s_with_15_m_of_sight
     // behind anything (60 s at 6.5 m/s is 390 m).
     assert_eq!(summary.collision_rate(), 0.0, "{:#?}", summary.episodes);
     assert!(summary.mean_distance() > 300.0, "{:#?}", summary.episodes);
+}
+
+/// The baseline's commands, with flags stamped as a cage would: the action clamped at every
+/// decision, and the obstacle rule acting at every decision of agent 0.
+struct StampedBaseline(BaselineDriver);
+
+impl Driver for StampedBaseline {
+    fn drive(&mut self, env: &VecEnv, agent: usize) -> egodrive_shared::Command {
+        let mut cmd = self.0.drive(env, agent);
+        cmd.safety.flags.insert(egodrive_shared::SafetyRule::ActionClamped);
+        if agent == 0 {
+            cmd.safety.flags.insert(egodrive_shared::SafetyRule::Obstacle);
+        }
+        cmd
+    }
+}
+
+#[test]
+fn evaluation_counts_the_decisions_each_safety_rule_acted_in() {
+    use egodrive_shared::SafetyRule;
+    let config = SimConfig { max_episode_steps: 60, ..SimConfig::default() };
+    let seeds = [0, 1];
+    // The baseline builds its trajectories itself: no rule ever acts on them.
+    let mut env = VecEnv::new(config.clone()).unwrap();
+    let plain = evaluate_to(&mut env, &mut BaselineDriver::default(), &seeds, Horizon::FullEpisode).unwrap();
+    assert_eq!(plain.intervention_rate(), 0.0);
+    assert!(plain.episodes.iter().all(|e| e.safety_rules == [0; egodrive_sim::eval::SAFETY_RULES]));
+
+    let mut env = VecEnv::new(config).unwrap();
+    let stamped =
+        evaluate_to(&mut env, &mut StampedBaseline(BaselineDriver::default()), &seeds, Horizon::FullEpisode).unwrap();
+    let at = |rule: SafetyRule| SafetyRule::ALL.iter().position(|r| *r == rule).unwrap();
+    let (mut steps, mut agent0_steps) = (0u32, 0u32);
+    for e in &stamped.episodes {
+        steps += e.steps;
+        assert_eq!(e.safety_rules[at(SafetyRule::ActionClamped)], e.steps, "{e:?}");
+        // A clamp alone is routine, not an intervention.
+        let expected = if e.agent == 0 { e.steps } else { 0 };
+        assert_eq!(e.safety_rules[at(SafetyRule::Obstacle)], expected, "{e:?}");
+        assert_eq!(e.interventions, expected, "{e:?}");
+        if e.agent == 0 {
+            agent0_steps += e.steps;
+        }
+    }
+    assert_eq!(stamped.rule_rate(SafetyRule::ActionClamped), 1.0);
+    assert_eq!(stamped.rule_rate(SafetyRule::Corridor), 0.0);
+    let share = agent0_steps as f32 / steps as f32;
+    assert!((stamped.intervention_rate() - share).abs() < 1e-6, "{} vs {share}", stamped.intervention_rate());
+    assert!((stamped.rule_rate(SafetyRule::Obstacle) - share).abs() < 1e-6);
+    // The stamps change nothing the simulator sees: the same episodes as the plain baseline.
+    let outcome = |s: &EvalSummary| s.episodes.iter().map(|e| (e.steps, e.total_return)).collect::<Vec<_>>();
+    assert_eq!(outcome(&stamped), outcome(&plain));
 }

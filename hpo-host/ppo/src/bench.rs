@@ -31,6 +31,23 @@ pub struct UpdateThroughput {
     pub samples_per_second: f64,
     /// Mean time of one minibatch update, ms.
     pub ms_per_minibatch: f64,
+    /// Median time of one minibatch update, ms: on a shared machine, where stolen time makes
+    /// some updates slow, the figure to compare.
+    pub median_ms: f64,
+    /// Fastest minibatch update, ms.
+    pub min_ms: f64,
+}
+
+/// Median and minimum of `times` (ms); `(NaN, NaN)` when there are none.
+pub fn median_and_min(times: &[f64]) -> (f64, f64) {
+    let mut sorted: Vec<f64> = times.iter().copied().filter(|t| !t.is_nan()).collect();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len();
+    match (sorted.first(), n) {
+        (None, _) => (f64::NAN, f64::NAN),
+        (Some(&min), n) if n % 2 == 1 => (sorted[n / 2], min),
+        (Some(&min), n) => ((sorted[n / 2 - 1] + sorted[n / 2]) / 2.0, min),
+    }
 }
 
 /// Times `iterations` minibatch updates of `batch` random samples for `shape`, each split into
@@ -69,11 +86,15 @@ pub fn update_throughput(
     for _ in 0..2 {
         step();
     }
+    let mut times = Vec::with_capacity(iterations);
     let started = std::time::Instant::now();
     for _ in 0..iterations {
+        let t = std::time::Instant::now();
         step();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let secs = started.elapsed().as_secs_f64();
+    let (median_ms, min_ms) = median_and_min(&times);
     UpdateThroughput {
         input_side: side,
         hidden: shape.actor_hidden[0],
@@ -82,6 +103,8 @@ pub fn update_throughput(
         iterations,
         samples_per_second: (batch * iterations) as f64 / secs,
         ms_per_minibatch: secs * 1e3 / iterations as f64,
+        median_ms,
+        min_ms,
     }
 }
 
@@ -116,4 +139,18 @@ pub fn training_throughput(cfg: &TrainConfig, updates: usize) -> Result<Training
         env_steps,
         env_steps_per_second: env_steps as f64 / secs,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_and_min;
+
+    #[test]
+    fn median_and_min_of_odd_even_and_empty_samples() {
+        assert_eq!(median_and_min(&[9.0, 1.0, 4.0]), (4.0, 1.0));
+        // A stolen-time outlier moves the mean, not the median.
+        assert_eq!(median_and_min(&[10.0, 12.0, 11.0, 200.0]), (11.5, 10.0));
+        let (median, min) = median_and_min(&[]);
+        assert!(median.is_nan() && min.is_nan());
+    }
 }

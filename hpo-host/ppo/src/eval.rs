@@ -1,6 +1,9 @@
 //! Held-out evaluation of a trained policy: the deterministic policy (the mean action)
 //! through the runtime, on seeds training never used.
 
+use std::collections::BTreeMap;
+
+use egodrive_shared::SafetyRule;
 use egodrive_shared::weights::AlignedBytes;
 use egodrive_sim::eval::{EvalSummary, evaluate};
 use egodrive_sim::{PolicyDriver, VecEnv};
@@ -48,6 +51,13 @@ pub struct PolicyEvaluation {
     pub mean_disturbance: f32,
     /// Mean episode length, decisions.
     pub mean_length: f32,
+    /// Share of decisions in which the safety cage intervened: any rule but the routine clamp
+    /// of the action into range (the training metrics' `intervention_rate`).
+    pub intervention_rate: f32,
+    /// Share of decisions in which each cage rule acted, by rule name (`Obstacle`: the cage
+    /// braked for obstacle pixels on the path; all zero for the scripted drivers, which
+    /// bypass the cage).
+    pub safety_rules: BTreeMap<String, f32>,
 }
 
 impl PolicyEvaluation {
@@ -71,6 +81,8 @@ impl PolicyEvaluation {
             reject_rate: summary.rejection_rate(),
             mean_disturbance: mean(&|r| r.mean_disturbance),
             mean_length: mean(&|r| r.steps as f32),
+            intervention_rate: summary.intervention_rate(),
+            safety_rules: SafetyRule::ALL.iter().map(|&rule| (format!("{rule:?}"), summary.rule_rate(rule))).collect(),
         }
     }
 }
