@@ -280,6 +280,12 @@ impl SafetyFlags {
     pub const fn is_empty(self) -> bool {
         self.0 == 0
     }
+
+    /// Whether the cage intervened: any rule but [`SafetyRule::ActionClamped`] acted (clamping
+    /// a sampled action into range is routine).
+    pub const fn is_intervention(self) -> bool {
+        self.0 & !(SafetyRule::ActionClamped as u32) != 0
+    }
 }
 
 /// What the safety cage did to one command.

@@ -1,6 +1,6 @@
 //! Episode statistics of a driver: lap completion, collisions and returns.
 
-use egodrive_shared::{SafetyFlags, SafetyRule};
+use egodrive_shared::SafetyRule;
 
 use crate::drivers::Driver;
 use crate::env::VecEnv;
@@ -44,11 +44,6 @@ pub struct EpisodeRecord {
     /// Decisions in which any rule but [`SafetyRule::ActionClamped`] acted (clamping the
     /// action into range is routine; the training metrics count interventions the same way).
     pub interventions: u32,
-}
-
-/// Whether `flags` record an intervention: any rule but the routine clamp of the action.
-pub fn is_intervention(flags: SafetyFlags) -> bool {
-    flags.0 & !(SafetyRule::ActionClamped as u32) != 0
 }
 
 /// Episodes of a driver and their summary.
@@ -102,14 +97,17 @@ impl EvalSummary {
         if steps == 0 { 0.0 } else { rejected as f32 / steps as f32 }
     }
 
-    /// Share of decisions in which the safety cage intervened ([`is_intervention`]).
+    /// Share of decisions in which the safety cage intervened ([`SafetyFlags::is_intervention`]).
+    ///
+    /// [`SafetyFlags::is_intervention`]: egodrive_shared::SafetyFlags::is_intervention
     pub fn intervention_rate(&self) -> f32 {
         self.decision_share(|e| e.interventions)
     }
 
     /// Share of decisions in which `rule` acted.
     pub fn rule_rate(&self, rule: SafetyRule) -> f32 {
-        let index = SafetyRule::ALL.iter().position(|r| *r == rule).unwrap_or(0);
+        // `SafetyRule::ALL` is in bit order: a rule's index is its bit's position.
+        let index = (rule as u32).trailing_zeros() as usize;
         self.decision_share(|e| e.safety_rules.get(index).copied().unwrap_or(0))
     }
 
@@ -173,7 +171,7 @@ pub fn evaluate_to(
                 for (count, rule) in rules[i].iter_mut().zip(SafetyRule::ALL) {
                     *count += u32::from(flags.contains(rule));
                 }
-                interventions[i] += u32::from(is_intervention(flags));
+                interventions[i] += u32::from(flags.is_intervention());
                 disturbance[i] += step.disturbance as f64;
                 distance[i] += step.progress as f64;
                 let clean = !step.collided && !step.off_road;

@@ -13,7 +13,7 @@ use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
-use egodrive_shared::{Command, Observation, SafetyRule};
+use egodrive_shared::{Command, Observation};
 use egodrive_shared::{NetworkShape, WeightFile};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -314,10 +314,7 @@ pub fn train_with(
             for (i, (((st, input), cmd), expert_action)) in steps.iter().zip(inputs).zip(&cmds).zip(labels).enumerate()
             {
                 decisions += 1;
-                // Clamping the sampled action is routine; any other rule acting is an intervention.
-                let mut flags = cmd.safety.flags;
-                flags.0 &= !(SafetyRule::ActionClamped as u32);
-                if !flags.is_empty() {
+                if cmd.safety.flags.is_intervention() {
                     interventions += 1;
                 }
                 if !st.controller.is_accepted() {
