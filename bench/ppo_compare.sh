@@ -6,16 +6,21 @@
 # ROUNDS (default 3) interleaves burn and PyTorch runs, so that a busy spell of a shared machine
 # (stolen time) hits both; the summary compares medians of the per-minibatch medians.
 # UPDATES (default 3) sizes the end-to-end training probe of the first round (0: skip it).
+# BIN runs a given egodrive-hpo binary instead of building this tree's (to compare two builds
+# in one session); PRESETS (default "quick paper") picks the networks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 ITER=${ITER:-20}
 ROUNDS=${ROUNDS:-3}
-cargo build --release -q -p egodrive-hpo --bin egodrive-hpo
-BIN=target/release/egodrive-hpo
+if [ -z "${BIN:-}" ]; then
+  cargo build --release -q -p egodrive-hpo --bin egodrive-hpo
+  BIN=target/release/egodrive-hpo
+fi
+PRESETS=${PRESETS:-quick paper}
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
-for preset in quick paper; do
+for preset in $PRESETS; do
   if [ "$preset" = quick ]; then side=42; hidden=64; else side=84; hidden=256; fi
   echo "== $preset (${side}x${side}, ${hidden}-unit heads, minibatch 256)"
   for round in $(seq 1 "$ROUNDS"); do
@@ -38,6 +43,8 @@ def runs(pattern):
 print("\nnetwork | burn 1 shard, ms | burn 2 shards, ms | PyTorch, ms | burn 2 shards / PyTorch (median; range over rounds)")
 for preset in ("quick", "paper"):
     one, two, torch = (runs(f"{preset}.{k}") for k in ("burn1", "burn2", "torch"))
+    if not torch:
+        continue
     med = lambda rs: statistics.median(r["median_ms"] for r in rs)
     ratios = [b["median_ms"] / t["median_ms"] for b, t in zip(two, torch)]
     print(f"{preset} | {med(one):.1f} | {med(two):.1f} | {med(torch):.1f} | "

@@ -13,6 +13,7 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
+use burn::tensor::ops::PadMode;
 use egodrive_shared::dims::{ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS};
 use egodrive_shared::network::TensorKind;
 use egodrive_shared::{NetworkShape, WeightFile};
@@ -79,9 +80,9 @@ impl ActorCritic {
 
     /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled).
     ///
-    /// Each convolution runs as one matrix product over its input's patches
-    /// (`image_patches` for the first, whose input needs no gradient, `patches` for the
-    /// second): burn flex's direct convolution was the trainer's bottleneck at our small
+    /// Each convolution runs as one matrix product over its input's patches (the first's,
+    /// which need no gradient, copied on the host: `conv1_quads` or `image_patches`; the
+    /// second's gathered by `patches`): burn flex's direct convolution was the trainer's bottleneck at our small
     /// channel counts, its matrix product (the `gemm` crate) is not. Measured with `bench
     /// ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms, 84×84 324 → 254 ms (with
     /// a training run beside it; the allocator did the rest, see the binary's Cargo.toml).
@@ -98,15 +99,22 @@ impl ActorCritic {
     /// host (the images need no gradient, so the learner skips making them a tensor).
     pub fn forward_pixels(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> ActorCriticOutput {
         let (b, device) = (batch, device.clone());
-        let (cols, out) = image_patches(pixels, b, side);
-        let cols = Tensor::<2>::from_data(
-            TensorData::new(cols, [b * out * out, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]),
-            &device,
-        );
+        let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
         let c1 = self.conv1.weight.dims()[0];
-        let w1: Tensor<2> = self.conv1.weight.val().reshape([c1, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]);
-        let x = dense_conv(&self.conv1, cols, w1.transpose()).reshape([b, out, out, c1]);
-        let x = self.conv2_nhwc(x);
+        // Quads need an even output side (the paper's 20); the quick network's 9 keeps one
+        // position per row.
+        let (rows, order) = if out.is_multiple_of(2) {
+            (self.conv1_quads(pixels, b, side, &device), PixelOrder::Quads)
+        } else {
+            let cols = image_patches(pixels, b, side);
+            let cols = Tensor::<2>::from_data(
+                TensorData::new(cols, [b * out * out, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]),
+                &device,
+            );
+            let w1: Tensor<2> = self.conv1.weight.val().reshape([c1, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]);
+            (dense_conv(self.conv1.bias.as_ref().map(Param::val), cols, w1.transpose()), PixelOrder::RowMajor)
+        };
+        let x = self.conv2_rows(rows, order, b, out);
         let [b, h, w, c] = x.dims();
         // NHWC already: flattening gives the runtime's HWC order.
         self.heads(x.reshape([b, h * w * c]))
@@ -230,39 +238,92 @@ impl ActorCritic {
 }
 
 /// ReLU(patches × weight + bias): a convolution once its input is laid out as patches.
-fn dense_conv(conv: &Conv2d, cols: Tensor<2>, weight: Tensor<2>) -> Tensor<2> {
+fn dense_conv(bias: Option<Tensor<1>>, cols: Tensor<2>, weight: Tensor<2>) -> Tensor<2> {
     let mut y = cols.matmul(weight);
-    if let Some(bias) = &conv.bias {
-        y = y + bias.val().unsqueeze::<2>();
+    if let Some(bias) = bias {
+        y = y + bias.unsqueeze::<2>();
     }
     relu(y)
 }
 
+/// The order of the first convolution's output rows (one row of channels per position).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PixelOrder {
+    /// (batch, y, x)
+    RowMajor,
+    /// (batch, y / 2, x / 2, y % 2, x % 2): the 2×2 quads [`ActorCritic::conv1_quads`] makes.
+    Quads,
+}
+
+impl PixelOrder {
+    /// The row of position (`y`, `x`) of image `n` in a `side`² map.
+    fn row(self, n: usize, y: usize, x: usize, side: usize) -> usize {
+        match self {
+            Self::RowMajor => (n * side + y) * side + x,
+            Self::Quads => {
+                let g = side / 2;
+                (((n * g + y / 2) * g + x / 2) * 2 + y % 2) * 2 + x % 2
+            }
+        }
+    }
+}
+
 impl ActorCritic {
-    /// The second convolution on NHWC `x` (`[batch, h, w, c1]` → `[batch, out, out, c2]`).
-    fn conv2_nhwc(&self, x: Tensor<4>) -> Tensor<4> {
-        let [cout, cin, _, _] = self.conv2.weight.dims();
-        let cols = patches(x, CONV2_KERNEL, CONV2_STRIDE);
-        let [b, oh, ow, k] = cols.dims();
-        // OIHW with ky = stride·by + iy → rows in the patches' (by, bx, iy, ix, c) order.
-        let s = CONV2_STRIDE;
-        let w: Tensor<2> = self
-            .conv2
-            .weight
-            .val()
-            .reshape([cout, cin, 2, s, 2, s])
-            .permute([0, 2, 4, 3, 5, 1])
-            .reshape([cout, k])
-            .transpose();
-        dense_conv(&self.conv2, cols.reshape([b * oh * ow, k]), w).reshape([b, oh, ow, cout])
+    /// The first convolution over 2×2 quads of output positions at once: `[batch·out², c1]`
+    /// rows in [`PixelOrder::Quads`] order, for an even output side `out`.
+    ///
+    /// One row of patches per quad covers its four kernels' window (k + s)² and the product
+    /// has 4·c1 columns: the four kernels, each the weight zero-padded to the window at its
+    /// offset. Why: gemm vectorises along the output's short side, and with c1 = 16 channels
+    /// that side was one vector wide (by `perf`, its one-vector kernel ran a fifth of a paper
+    /// update, forward and the weight's gradient); 64 columns run its widest kernel. The
+    /// product does 2.25× the multiplications on a patch matrix 0.56× the size.
+    fn conv1_quads(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> Tensor<2> {
+        let (k, s, c) = (CONV1_KERNEL, CONV1_STRIDE, IMAGE_CHANNELS);
+        let window = k + s;
+        let out = (side - k) / s + 1;
+        let g = out / 2;
+        let mut cols = Vec::with_capacity(batch * g * g * c * window * window);
+        for image in pixels.chunks_exact(c * side * side).take(batch) {
+            for gy in 0..g {
+                for gx in 0..g {
+                    for plane in image.chunks_exact(side * side) {
+                        for wy in 0..window {
+                            let start = (2 * s * gy + wy) * side + 2 * s * gx;
+                            cols.extend_from_slice(&plane[start..start + window]);
+                        }
+                    }
+                }
+            }
+        }
+        let cols = Tensor::<2>::from_data(TensorData::new(cols, [batch * g * g, c * window * window]), device);
+        let c1 = self.conv1.weight.dims()[0];
+        let w = self.conv1.weight.val();
+        // (left, right, top, bottom) on the kernel's last two dims: kernel (dy, dx) of the
+        // quad starts s·dy rows and s·dx columns into the window.
+        let kernels = [(0, 0), (0, 1), (1, 0), (1, 1)]
+            .map(|(dy, dx)| w.clone().pad((s * dx, s * (1 - dx), s * dy, s * (1 - dy)), PadMode::Constant(0.0)));
+        let weight: Tensor<2> = Tensor::cat(kernels.to_vec(), 0).reshape([4 * c1, c * window * window]).transpose();
+        let bias = self.conv1.bias.as_ref().map(|b| b.val().repeat_dim(0, 4));
+        // Columns (dy, dx, channel), so each quad's four positions are consecutive rows.
+        dense_conv(bias, cols, weight).reshape([batch * g * g * 4, c1])
+    }
+
+    /// The second convolution on the first's output rows (`[batch·side², c1]` in `order`) →
+    /// NHWC `[batch, out, out, c2]`.
+    fn conv2_rows(&self, rows: Tensor<2>, order: PixelOrder, batch: usize, side: usize) -> Tensor<4> {
+        let [cout, cin, k, _] = self.conv2.weight.dims();
+        let (cols, out) = patches(rows, order, batch, side, k, CONV2_STRIDE);
+        // OIHW → rows in the patches' (ky, kx, c) order.
+        let w: Tensor<2> = self.conv2.weight.val().permute([0, 2, 3, 1]).reshape([cout, k * k * cin]).transpose();
+        dense_conv(self.conv2.bias.as_ref().map(Param::val), cols, w).reshape([batch, out, out, cout])
     }
 }
 
 /// The first convolution's patches of `batch` CHW images of `side`² pixels: one row per
 /// output position (batch, oy, ox), columns in (c, ky, kx) order, i.e. the OIHW weight
 /// flattened. The images need no gradient, so this is plain copying, eight pixels at a time.
-/// Returns the rows and the output side.
-fn image_patches(pixels: &[f32], batch: usize, side: usize) -> (Vec<f32>, usize) {
+fn image_patches(pixels: &[f32], batch: usize, side: usize) -> Vec<f32> {
     let (k, s, c) = (CONV1_KERNEL, CONV1_STRIDE, IMAGE_CHANNELS);
     let out = (side - k) / s + 1;
     let mut cols = Vec::with_capacity(batch * out * out * c * k * k);
@@ -278,26 +339,41 @@ fn image_patches(pixels: &[f32], batch: usize, side: usize) -> (Vec<f32>, usize)
             }
         }
     }
-    (cols, out)
+    cols
 }
 
-/// The patches of a `kernel`×`kernel`, stride-`stride` convolution over NHWC `x`, for
-/// `kernel = 2·stride`: `[batch, out, out, kernel²·c]`, columns in (by, bx, iy, ix, c) order
-/// where ky = stride·by + iy. Space-to-depth by `stride` turns the convolution into a 2×2,
-/// stride-1 one, whose patches are four shifted slices; every step is a reshape, permute,
-/// slice or concatenation, so autodiff carries the gradient through.
-fn patches(x: Tensor<4>, kernel: usize, stride: usize) -> Tensor<4> {
-    debug_assert_eq!(kernel, 2 * stride, "patches needs kernel = 2 × stride");
-    let [b, h, w, c] = x.dims();
-    let (oh, ow) = ((h - kernel) / stride + 1, (w - kernel) / stride + 1);
-    let (bh, bw) = (oh + 1, ow + 1);
-    let blocks: Tensor<4> = x
-        .slice([0..b, 0..bh * stride, 0..bw * stride, 0..c])
-        .reshape([b, bh, stride, bw, stride, c])
-        .permute([0, 1, 3, 2, 4, 5])
-        .reshape([b, bh, bw, stride * stride * c]);
-    let sc = stride * stride * c;
-    let shifted =
-        [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(by, bx)| blocks.clone().slice([0..b, by..by + oh, bx..bx + ow, 0..sc]));
-    Tensor::cat(shifted.to_vec(), 3)
+/// The patches of a `kernel`×`kernel`, stride-`stride` convolution over a `side`² map held
+/// as rows of channels (`[batch·side², c]` in `order`): one row per output position (batch,
+/// oy, ox), columns in (ky, kx, c) order, and the output side.
+///
+/// One `select` of whole rows: a single gather forward, and backward autodiff's one
+/// scatter-add into one zeroed tensor of the map's size. The space-to-depth view with four
+/// shifted slices and a concatenation it replaced copied the patches three times forward and
+/// zeroed four map-sized tensors backward (by `perf`, the slices' backward alone took 8 % of a
+/// paper-size update).
+fn patches(
+    rows: Tensor<2>,
+    order: PixelOrder,
+    batch: usize,
+    side: usize,
+    kernel: usize,
+    stride: usize,
+) -> (Tensor<2>, usize) {
+    let c = rows.dims()[1];
+    let out = (side - kernel) / stride + 1;
+    let mut index = Vec::with_capacity(batch * out * out * kernel * kernel);
+    for n in 0..batch {
+        for oy in 0..out {
+            for ox in 0..out {
+                for ky in 0..kernel {
+                    for kx in 0..kernel {
+                        index.push(order.row(n, oy * stride + ky, ox * stride + kx, side) as i64);
+                    }
+                }
+            }
+        }
+    }
+    let len = index.len();
+    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [len]), &rows.device());
+    (rows.select(0, index).reshape([batch * out * out, kernel * kernel * c]), out)
 }
