@@ -283,19 +283,7 @@ impl ActorCritic {
         let window = k + s;
         let out = (side - k) / s + 1;
         let g = out / 2;
-        let mut cols = Vec::with_capacity(batch * g * g * c * window * window);
-        for image in pixels.chunks_exact(c * side * side).take(batch) {
-            for gy in 0..g {
-                for gx in 0..g {
-                    for plane in image.chunks_exact(side * side) {
-                        for wy in 0..window {
-                            let start = (2 * s * gy + wy) * side + 2 * s * gx;
-                            cols.extend_from_slice(&plane[start..start + window]);
-                        }
-                    }
-                }
-            }
-        }
+        let cols = image_windows(pixels, batch, side, window, 2 * s, g);
         let cols = Tensor::<2>::from_data(TensorData::new(cols, [batch * g * g, c * window * window]), device);
         let c1 = self.conv1.weight.dims()[0];
         let w = self.conv1.weight.val();
@@ -322,18 +310,25 @@ impl ActorCritic {
 
 /// The first convolution's patches of `batch` CHW images of `side`² pixels: one row per
 /// output position (batch, oy, ox), columns in (c, ky, kx) order, i.e. the OIHW weight
-/// flattened. The images need no gradient, so this is plain copying, eight pixels at a time.
+/// flattened.
 fn image_patches(pixels: &[f32], batch: usize, side: usize) -> Vec<f32> {
-    let (k, s, c) = (CONV1_KERNEL, CONV1_STRIDE, IMAGE_CHANNELS);
-    let out = (side - k) / s + 1;
-    let mut cols = Vec::with_capacity(batch * out * out * c * k * k);
+    let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
+    image_windows(pixels, batch, side, CONV1_KERNEL, CONV1_STRIDE, out)
+}
+
+/// The `window`² squares of `batch` CHW images of `side`² pixels, `count`² per image, one
+/// every `stride` pixels: one row per square (batch, y, x), columns in (c, wy, wx) order. The
+/// images need no gradient, so this is plain copying, a window's row at a time.
+fn image_windows(pixels: &[f32], batch: usize, side: usize, window: usize, stride: usize, count: usize) -> Vec<f32> {
+    let c = IMAGE_CHANNELS;
+    let mut cols = Vec::with_capacity(batch * count * count * c * window * window);
     for image in pixels.chunks_exact(c * side * side).take(batch) {
-        for oy in 0..out {
-            for ox in 0..out {
+        for y in 0..count {
+            for x in 0..count {
                 for plane in image.chunks_exact(side * side) {
-                    for ky in 0..k {
-                        let start = (oy * s + ky) * side + ox * s;
-                        cols.extend_from_slice(&plane[start..start + k]);
+                    for wy in 0..window {
+                        let start = (y * stride + wy) * side + x * stride;
+                        cols.extend_from_slice(&plane[start..start + window]);
                     }
                 }
             }
