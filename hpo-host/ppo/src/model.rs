@@ -82,10 +82,11 @@ impl ActorCritic {
     ///
     /// Each convolution runs as one matrix product over its input's patches (the first's,
     /// which need no gradient, copied on the host: `conv1_quads` or `image_patches`; the
-    /// second's gathered by `patches`): burn flex's direct convolution was the trainer's bottleneck at our small
-    /// channel counts, its matrix product (the `gemm` crate) is not. Measured with `bench
-    /// ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms, 84×84 324 → 254 ms (with
-    /// a training run beside it; the allocator did the rest, see the binary's Cargo.toml).
+    /// second's gathered by `patches`): burn flex's direct convolution was the trainer's
+    /// bottleneck at our small channel counts, its matrix product (the `gemm` crate) is not.
+    /// Measured with `bench ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms,
+    /// 84×84 324 → 254 ms (with a training run beside it; the allocator did the rest, see the
+    /// binary's Cargo.toml).
     /// [`ActorCritic::forward_reference`] keeps burn's `Conv2d` as the test oracle, for values
     /// and gradients (`tests/parity.rs`).
     pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
