@@ -4,6 +4,8 @@
 #[path = "../../../runtime/tests/support/mod.rs"]
 mod support;
 
+use std::sync::Mutex;
+
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -13,6 +15,18 @@ use egodrive_ppo::loss::{RatioMode, Targets, ppo_loss};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{NetworkShape, WeightFile};
 
+/// A fresh network drawn from `seed`. burn's device RNG is one per process and this file's
+/// tests run on parallel threads, so seeding and drawing happen under one lock: otherwise a
+/// test's initial weights depend on the scheduling (on 2026-12-18 the Adam-trajectory test drew
+/// from another test's seed, and from those weights its one- and two-shard runs crossed a kink
+/// of the loss, a ReLU or the clip, 3.7e-4 apart after 20 steps; drawn from its own seed, 2e-8).
+fn seeded_model(shape: &NetworkShape, seed: u64, device: &Device) -> ActorCritic {
+    static RNG: Mutex<()> = Mutex::new(());
+    let _draws = RNG.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    device.seed(seed);
+    ActorCritic::init(shape, device)
+}
+
 /// Deterministic values in (−1, 1).
 fn noise(n: usize, k: f32) -> Vec<f32> {
     (0..n).map(|i| ((i as f32 * 0.37 + k).sin() * 43.7).fract()).collect()
@@ -21,7 +35,6 @@ fn noise(n: usize, k: f32) -> Vec<f32> {
 #[test]
 fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
     let device = Device::flex().autodiff();
-    device.seed(11);
     let shape: NetworkShape = support::SMALL;
     let side = shape.input_side();
     let b = 10;
@@ -43,7 +56,7 @@ fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
         critic_only: false,
         imitation_weight: 0.0,
     };
-    let model = ActorCritic::init(&shape, &device);
+    let model = seeded_model(&shape, 11, &device);
     let export =
         |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
     // Plain SGD of learning rate 1 turns gradients into weight differences we can compare.
@@ -94,7 +107,7 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
     let device = Device::flex().autodiff();
     let shape: NetworkShape = support::SMALL;
     let side = shape.input_side();
-    let mut learner = Learner::new(ActorCritic::init(&shape, &device), 1e-8, 2, side, &device);
+    let mut learner = Learner::new(seeded_model(&shape, 1, &device), 1e-8, 2, side, &device);
     let mut batch = Minibatch::with_capacity(2, side);
     for _ in 0..2 {
         batch.push(&vec![7u8; 3 * side * side - 1], &[0.0; 12], &[0.0; 12], 1.0, 1.0, 0.0);
@@ -120,7 +133,6 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
 #[test]
 fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
     let device = Device::flex().autodiff();
-    device.seed(3);
     let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick).network;
     let side = shape.input_side();
     let (b, px) = (256, 3 * side * side);
@@ -142,7 +154,7 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         critic_only: false,
         imitation_weight: 0.0,
     };
-    let model = ActorCritic::init(&shape, &device);
+    let model = seeded_model(&shape, 3, &device);
     let mut learners: Vec<Learner> = [1, 2].map(|k| Learner::new(model.clone(), 1e-8, k, side, &device)).into();
     let weights =
         |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
@@ -171,7 +183,6 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
     use egodrive_shared::TensorKind::{CriticFc1Bias, CriticFc1Weight, CriticFc2Bias, CriticFc2Weight};
     use egodrive_shared::TensorKind::{CriticValueBias, CriticValueWeight};
     let device = Device::flex().autodiff();
-    device.seed(5);
     let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick).network;
     let side = shape.input_side();
     let (b, px) = (64, 3 * side * side);
@@ -192,7 +203,7 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
         critic_only: true,
         imitation_weight: 0.0,
     };
-    let mut learner = Learner::new(ActorCritic::init(&shape, &device), 1e-8, 2, side, &device);
+    let mut learner = Learner::new(seeded_model(&shape, 5, &device), 1e-8, 2, side, &device);
     let weights =
         |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
     let start = weights(&learner);
