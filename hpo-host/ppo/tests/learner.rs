@@ -17,9 +17,9 @@ use egodrive_shared::{NetworkShape, WeightFile};
 
 /// A fresh network drawn from `seed`. burn's device RNG is one per process and this file's
 /// tests run on parallel threads, so seeding and drawing happen under one lock: otherwise a
-/// test's initial weights depend on the scheduling (on 2026-12-18 the Adam-trajectory test drew
-/// from another test's seed, and from those weights its one- and two-shard runs crossed a kink
-/// of the loss, a ReLU or the clip, 3.7e-4 apart after 20 steps; drawn from its own seed, 2e-8).
+/// test's initial weights depend on the scheduling (on 2026-12-18 the Adam-trajectory test ran
+/// from weights other than its seed's, and from those its one- and two-shard runs ended 3.7e-4
+/// apart after 20 steps, likely across a kink of the loss; from its seed's own, 2e-8).
 fn seeded_model(shape: &NetworkShape, seed: u64, device: &Device) -> ActorCritic {
     static RNG: Mutex<()> = Mutex::new(());
     let _draws = RNG.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
