@@ -144,8 +144,7 @@ fn main() -> Result<(), Error> {
     let side = cfg.network.input_side();
     let px = 3 * side * side;
     let device = Device::flex().autodiff();
-    device.seed(cfg.seed);
-    let mut model = ActorCritic::init(&cfg.network, &device);
+    let mut model = ActorCritic::init(&cfg.network, cfg.seed, &device);
     let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
     let expert = short_sighted(sight, cruise);

@@ -60,10 +60,9 @@ pub fn update_throughput(
     seed: u64,
 ) -> UpdateThroughput {
     let device = Device::flex().autodiff();
-    device.seed(seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let side = shape.input_side();
-    let mut learner = Learner::new(ActorCritic::init(shape, &device), 1e-8, shards, side, &device);
+    let mut learner = Learner::new(ActorCritic::init(shape, seed, &device), 1e-8, shards, side, &device);
     let mut minibatch = Minibatch::with_capacity(batch, side);
     for _ in 0..batch {
         let input: Vec<u8> = (0..3 * side * side).map(|_| rng.random_range(0u8..=255)).collect();

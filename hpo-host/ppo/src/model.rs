@@ -7,7 +7,7 @@
 //! every image (straight ahead at half the speed range: the CleanRL/SB3 practice of a
 //! small final actor layer), and a state-independent log-std of [`INITIAL_LOG_STD`].
 
-use burn::module::Param;
+use burn::module::{ModuleVisitor, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
@@ -17,6 +17,7 @@ use burn::tensor::ops::PadMode;
 use egodrive_shared::dims::{ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS};
 use egodrive_shared::network::TensorKind;
 use egodrive_shared::{NetworkShape, WeightFile};
+use std::sync::{Mutex, PoisonError};
 
 /// ML-Agents' clamp of the log standard deviation (the runtime applies the same).
 pub const LOG_STD_RANGE: (f32, f32) = (-20.0, 2.0);
@@ -51,9 +52,46 @@ pub struct ActorCriticOutput {
     pub value: Tensor<1>,
 }
 
+/// Runs `draw` right after seeding burn's random number generator with `seed`, with no other
+/// seeded draw of this process in between; `draw` must not call this again (it would wait
+/// on itself).
+///
+/// burn's CPU backend keeps one generator per process (`Device::seed` resets it), so two
+/// threads that each seed and then draw, the tests of one test binary or a caller's pool of
+/// trainings, interleave their draws and start from weights that no seed names. Every draw
+/// from it in this crate goes through here.
+pub fn seeded_draw<T>(device: &Device, seed: u64, draw: impl FnOnce() -> T) -> T {
+    static GENERATOR: Mutex<()> = Mutex::new(());
+    let _turn = GENERATOR.lock().unwrap_or_else(PoisonError::into_inner);
+    device.seed(seed);
+    draw()
+}
+
+/// Initialises every parameter now: burn defers a parameter's random draw to its first use,
+/// which would put the draws outside [`seeded_draw`]'s lock, in whatever order the threads
+/// first used their networks (seen: two trainings of one seed on parallel threads ended with
+/// different policies although both seeded and built their networks under the lock).
+struct Materialise;
+
+impl ModuleVisitor for Materialise {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
 impl ActorCritic {
-    /// A freshly initialised network of `shape`.
-    pub fn init(shape: &NetworkShape, device: &Device) -> Self {
+    /// A freshly initialised network of `shape`, drawn from `seed` (the same weights whatever
+    /// else the process draws at the time: [`seeded_draw`]).
+    pub fn init(shape: &NetworkShape, seed: u64, device: &Device) -> Self {
+        seeded_draw(device, seed, || {
+            let model = Self::draw(shape, device);
+            // burn draws a parameter lazily, at its first use; drawn here, under the lock.
+            model.visit(&mut Materialise);
+            model
+        })
+    }
+
+    fn draw(shape: &NetworkShape, device: &Device) -> Self {
         let (c1, c2) = (shape.conv1_channels as usize, shape.conv2_channels as usize);
         let [a1, a2] = shape.actor_hidden.map(usize::from);
         let [k1, k2] = shape.critic_hidden.map(usize::from);
@@ -159,7 +197,9 @@ impl ActorCritic {
     /// Loads every parameter from a validated weight file.
     pub fn from_weight_file(file: &WeightFile<'_>, device: &Device) -> Self {
         let shape = *file.shape();
-        let mut m = Self::init(&shape, device);
+        // Every parameter is replaced below before any is used, so burn's lazy draws of the
+        // modules' own parameters never run (and any eager one is under the generator's lock).
+        let mut m = seeded_draw(device, 0, || Self::draw(&shape, device));
         let t = |kind: TensorKind| file.tensor(kind).to_vec();
         let conv = |kind: TensorKind, k: usize, cin: usize, cout: usize| -> Param<Tensor<4>> {
             // HWIO on file → OIHW in burn.

@@ -212,11 +212,10 @@ pub fn train_with(
 ) -> Result<TrainReport, TrainError> {
     cfg.check()?;
     let device = Device::flex().autodiff();
-    device.seed(cfg.seed);
     let start = resume.as_ref().map_or(0, |c| c.next_update);
     let stream_seed = if start == 0 { cfg.seed } else { resume_seed(cfg.seed, start) };
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed);
-    let mut model = ActorCritic::init(&cfg.network, &device);
+    let mut model = ActorCritic::init(&cfg.network, cfg.seed, &device);
     if let (None, Some(path)) = (&resume, &cfg.init_policy) {
         model = initial_model(path, &cfg.network, &device)?;
     }

@@ -3,6 +3,7 @@
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
+use egodrive_ppo::model::seeded_draw;
 use egodrive_ppo::trainer::TrainError;
 mod common;
 
@@ -21,7 +22,8 @@ fn model_of(bytes: &[u8], device: &Device) -> ActorCritic {
 
 /// The largest difference between two models' mean, log σ and value on the same inputs.
 fn max_output_difference(a: &ActorCritic, b: &ActorCritic, side: usize, device: &Device) -> f32 {
-    let x = Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), device);
+    let x =
+        seeded_draw(device, 11, || Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), device));
     let (oa, ob) = (a.forward(x.clone()), b.forward(x));
     largest_difference(oa.mean, ob.mean)
         .max(largest_difference(oa.log_std, ob.log_std))
@@ -36,9 +38,8 @@ fn largest_difference<const D: usize>(p: Tensor<D>, q: Tensor<D>) -> f32 {
 #[test]
 fn a_run_with_an_init_policy_starts_from_its_weights() {
     let device = Device::flex().autodiff();
-    device.seed(7);
     let cfg0 = tiny();
-    let start = ActorCritic::init(&cfg0.network, &device);
+    let start = ActorCritic::init(&cfg0.network, 7, &device);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("start.policy");
     std::fs::write(&path, start.valid().to_weight_file(&cfg0.network, &PolicyMetadata::default()).unwrap()).unwrap();
@@ -59,9 +60,8 @@ fn a_run_with_an_init_policy_starts_from_its_weights() {
 #[test]
 fn critic_warmup_updates_leave_the_init_policys_actor_acting_as_it_came() {
     let device = Device::flex().autodiff();
-    device.seed(9);
     let cfg0 = tiny();
-    let start = ActorCritic::init(&cfg0.network, &device);
+    let start = ActorCritic::init(&cfg0.network, 9, &device);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("start.policy");
     std::fs::write(&path, start.valid().to_weight_file(&cfg0.network, &PolicyMetadata::default()).unwrap()).unwrap();
@@ -70,11 +70,9 @@ fn critic_warmup_updates_leave_the_init_policys_actor_acting_as_it_came() {
     cfg.ppo.critic_warmup_updates = 2;
     let report = train(&cfg, |m| assert_eq!((m.policy_loss, m.approx_kl), (0.0, 0.0))).unwrap();
     let warmed = model_of(&report.final_policy, &device);
-    let x = Tensor::<4>::random(
-        [4, 3, cfg.network.input_side(), cfg.network.input_side()],
-        Distribution::Uniform(0.0, 1.0),
-        &device,
-    );
+    let side = cfg.network.input_side();
+    let x =
+        seeded_draw(&device, 13, || Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), &device));
     let (a, b) = (start.forward(x.clone()), warmed.forward(x));
     assert_eq!(largest_difference(a.mean, b.mean), 0.0);
     assert_eq!(largest_difference(a.log_std, b.log_std), 0.0);
@@ -90,7 +88,8 @@ fn an_init_policy_that_does_not_fit_is_refused_by_name() {
     let mut paper = cfg0.network;
     paper.downsample = 1;
     let wrong_shape = dir.path().join("paper-input.policy");
-    let bytes = ActorCritic::init(&paper, &device).valid().to_weight_file(&paper, &PolicyMetadata::default()).unwrap();
+    let bytes =
+        ActorCritic::init(&paper, 1, &device).valid().to_weight_file(&paper, &PolicyMetadata::default()).unwrap();
     std::fs::write(&wrong_shape, &bytes).unwrap();
     let corrupt = dir.path().join("corrupt.policy");
     let mut flipped = bytes.clone();

@@ -73,12 +73,11 @@ fn distance(l: &Learner, side: usize, b: usize, expert: &[f32]) -> f32 {
 #[test]
 fn the_term_pulls_the_mean_to_the_expert_on_two_shards_and_leaves_log_std_alone() {
     let device = Device::flex().autodiff();
-    device.seed(3);
     let shape = support::SMALL;
     let side = shape.input_side();
     let b = 16;
     let expert: Vec<f32> = noise(b * 12, 7.0).iter().map(|v| 0.6 * v).collect();
-    let start = ActorCritic::init(&shape, &device);
+    let start = ActorCritic::init(&shape, 3, &device);
     let mut with = Learner::new(start.clone(), 1e-8, 2, side, &device);
     let mb = batch(side, b, Some(&expert));
     let before = distance(&with, side, b, &expert);
@@ -103,12 +102,11 @@ fn the_term_pulls_the_mean_to_the_expert_on_two_shards_and_leaves_log_std_alone(
 #[test]
 fn weight_zero_or_no_labels_or_a_critic_only_step_is_plain_ppo_bit_for_bit() {
     let device = Device::flex().autodiff();
-    device.seed(4);
     let shape = support::SMALL;
     let side = shape.input_side();
     let b = 12;
     let expert: Vec<f32> = noise(b * 12, 9.0);
-    let start = ActorCritic::init(&shape, &device);
+    let start = ActorCritic::init(&shape, 4, &device);
     let step = |mb: &Minibatch, s: StepSettings| {
         let mut l = Learner::new(start.clone(), 1e-8, 1, side, &device);
         let loss = l.step(mb, s).unwrap();

@@ -4,8 +4,6 @@
 #[path = "../../../runtime/tests/support/mod.rs"]
 mod support;
 
-use std::sync::Mutex;
-
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -14,18 +12,6 @@ use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
 use egodrive_ppo::loss::{RatioMode, Targets, ppo_loss};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{NetworkShape, WeightFile};
-
-/// A fresh network drawn from `seed`. burn's device RNG is one per process and this file's
-/// tests run on parallel threads, so seeding and drawing happen under one lock: otherwise a
-/// test's initial weights depend on the scheduling (on 2026-12-18 the Adam-trajectory test ran
-/// from weights other than its seed's, and from those its one- and two-shard runs ended 3.7e-4
-/// apart after 20 steps, likely across a kink of the loss; from its seed's own, 2e-8).
-fn seeded_model(shape: &NetworkShape, seed: u64, device: &Device) -> ActorCritic {
-    static RNG: Mutex<()> = Mutex::new(());
-    let _draws = RNG.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    device.seed(seed);
-    ActorCritic::init(shape, device)
-}
 
 /// Deterministic values in (−1, 1).
 fn noise(n: usize, k: f32) -> Vec<f32> {
@@ -56,7 +42,7 @@ fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
         critic_only: false,
         imitation_weight: 0.0,
     };
-    let model = seeded_model(&shape, 11, &device);
+    let model = ActorCritic::init(&shape, 11, &device);
     let export =
         |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
     // Plain SGD of learning rate 1 turns gradients into weight differences we can compare.
@@ -107,7 +93,7 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
     let device = Device::flex().autodiff();
     let shape: NetworkShape = support::SMALL;
     let side = shape.input_side();
-    let mut learner = Learner::new(seeded_model(&shape, 1, &device), 1e-8, 2, side, &device);
+    let mut learner = Learner::new(ActorCritic::init(&shape, 1, &device), 1e-8, 2, side, &device);
     let mut batch = Minibatch::with_capacity(2, side);
     for _ in 0..2 {
         batch.push(&vec![7u8; 3 * side * side - 1], &[0.0; 12], &[0.0; 12], 1.0, 1.0, 0.0);
@@ -154,7 +140,7 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         critic_only: false,
         imitation_weight: 0.0,
     };
-    let model = seeded_model(&shape, 3, &device);
+    let model = ActorCritic::init(&shape, 3, &device);
     let mut learners: Vec<Learner> = [1, 2].map(|k| Learner::new(model.clone(), 1e-8, k, side, &device)).into();
     let weights =
         |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
@@ -171,6 +157,7 @@ fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
         let moved = f0.tensor(kind).iter().zip(f1.tensor(kind)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         let apart = f1.tensor(kind).iter().zip(f2.tensor(kind)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         // Adam moves every tensor by about lr per step: 20 steps ≈ 6e-3.
+        println!("{kind:?}: moved {moved:e}, one and two shards {apart:e} apart");
         assert!(moved > 1e-3, "{kind:?} moved only {moved:e}");
         assert!(apart <= 1e-5, "{kind:?}: one and two shards {apart:e} apart after 20 steps");
     }
@@ -203,7 +190,7 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
         critic_only: true,
         imitation_weight: 0.0,
     };
-    let mut learner = Learner::new(seeded_model(&shape, 5, &device), 1e-8, 2, side, &device);
+    let mut learner = Learner::new(ActorCritic::init(&shape, 5, &device), 1e-8, 2, side, &device);
     let weights =
         |l: &Learner| AlignedBytes::from_slice(&l.model().to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
     let start = weights(&learner);

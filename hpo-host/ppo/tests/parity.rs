@@ -54,7 +54,6 @@ fn matmul_convolutions_match_burns_conv2d_in_value_and_gradient() {
     use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 
     let device = Device::flex().autodiff();
-    device.seed(7);
     for shape in [support::SMALL, NetworkShape::PAPER] {
         let side = shape.input_side();
         let b = 3;
@@ -69,7 +68,7 @@ fn matmul_convolutions_match_burns_conv2d_in_value_and_gradient() {
             returns: Tensor::from_data(TensorData::new(noise(b, 4.0), [b]), &device),
             old_values: Tensor::from_data(TensorData::new(noise(b, 5.0), [b]), &device),
         };
-        let model = ActorCritic::init(&shape, &device);
+        let model = ActorCritic::init(&shape, 7, &device);
         let export =
             |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
         let before = export(&model);

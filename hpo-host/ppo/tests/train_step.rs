@@ -6,6 +6,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_ppo::ActorCritic;
 use egodrive_ppo::loss::{RatioMode, Targets, log_prob, ppo_loss};
+use egodrive_ppo::model::seeded_draw;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{CameraModel, Command, WeightFile};
@@ -28,7 +29,7 @@ fn input(obs: &egodrive_shared::Observation, d: usize) -> Vec<f32> {
 fn export_round_trips_and_log_probs_match_the_runtime() {
     let device = Device::flex().autodiff();
     let shape = support::SMALL;
-    let model = ActorCritic::init(&shape, &device);
+    let model = ActorCritic::init(&shape, 2, &device);
     let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
     let back = ActorCritic::from_weight_file(&WeightFile::parse(&bytes).unwrap(), &device);
     let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
@@ -58,13 +59,16 @@ fn export_round_trips_and_log_probs_match_the_runtime() {
 #[test]
 fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
     let device = Device::flex().autodiff();
-    device.seed(1);
     let shape = support::SMALL;
-    let mut model = ActorCritic::init(&shape, &device);
+    let mut model = ActorCritic::init(&shape, 1, &device);
     let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
     let b = 8;
-    let x = Tensor::<4>::random([b, 3, 42, 42], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
-    let acts = Tensor::<2>::random([b, 12], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let (x, acts) = seeded_draw(&device, 3, || {
+        (
+            Tensor::<4>::random([b, 3, 42, 42], burn::tensor::Distribution::Uniform(0.0, 1.0), &device),
+            Tensor::<2>::random([b, 12], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
+        )
+    });
     let old = model.valid().forward(x.clone().inner());
     let old_lp = log_prob(acts.clone().inner(), old.mean, old.log_std);
     let targets = || Targets {
