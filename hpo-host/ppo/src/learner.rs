@@ -23,8 +23,9 @@ use crate::model::ActorCritic;
 /// One minibatch's samples, as flat row-major host buffers.
 #[derive(Debug, Clone, Default)]
 pub struct Minibatch {
-    /// Network inputs scaled to [0, 1], `[len, 3, side, side]` (CHW per sample).
-    images: Vec<f32>,
+    /// Network inputs as bytes, `[len, 3, side, side]` (CHW per sample); scaled to [0, 1]
+    /// only into each shard's tensor, so the f32 images are written once.
+    images: Vec<u8>,
     /// Raw (unclamped) actions taken, `[len, 12]`.
     actions: Vec<f32>,
     /// Per-dimension log-probabilities when acting, `[len, 12]`.
@@ -65,7 +66,7 @@ impl Minibatch {
         }
     }
 
-    /// Appends one sample: its network input bytes (scaled here to [0, 1]), the raw action
+    /// Appends one sample: its network input bytes (scaled to [0, 1] for the network), the raw action
     /// and its per-dimension log-probabilities, the normalised advantage, the value target and
     /// the value when acting.
     pub fn push(
@@ -77,7 +78,7 @@ impl Minibatch {
         target: f32,
         value: f32,
     ) {
-        self.images.extend(input.iter().map(|v| *v as f32 / 255.0));
+        self.images.extend_from_slice(input);
         self.actions.extend(action);
         self.old_log_prob.extend(log_prob);
         self.advantages.push(advantage);
@@ -101,11 +102,12 @@ impl Minibatch {
         self.advantages.is_empty()
     }
 
-    /// The images of samples `rows` (host pixels) and their targets as tensors.
-    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (&[f32], Targets, Option<Tensor<2>>) {
+    /// The images of samples `rows` (scaled to [0, 1]) and their targets as tensors.
+    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (Tensor<4>, Targets, Option<Tensor<2>>) {
         let b = rows.len();
         let px = 3 * side * side;
-        let images = &self.images[rows.start * px..rows.end * px];
+        let pixels: Vec<f32> = self.images[rows.start * px..rows.end * px].iter().map(|v| *v as f32 / 255.0).collect();
+        let images = Tensor::from_data(TensorData::new(pixels, [b, 3, side, side]), device);
         let slice = |v: &[f32], width: usize| v[rows.start * width..rows.end * width].to_vec();
         let t = Targets {
             actions: Tensor::from_data(TensorData::new(slice(&self.actions, ACTION_DIM), [b, ACTION_DIM]), device),
@@ -208,11 +210,11 @@ impl Learner {
         let ranges = shard_ranges(n, self.shards);
         let (side, device) = (self.side, &self.device);
         let shard = |model: ActorCritic, rows: Range<usize>| -> (GradientsParams, StepLoss) {
-            let (b, weight) = (rows.len(), rows.len() as f32 / n as f32);
+            let weight = rows.len() as f32 / n as f32;
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
             let (images, t, expert) = batch.shard(rows, side, device);
-            let out = model.forward_pixels(images, b, side, device);
+            let out = model.forward(images);
             let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
             let mut loss =

@@ -10,6 +10,9 @@
 //! - [`imitation`]: a scripted expert's labels and the behaviour-cloning term kept in the loss;
 //! - [`eval`]: the deterministic policy on held-out seeds ([`eval::evaluate_policy`]);
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
+//! - [`first_conv`]: the first convolution as a burn operation with its own backward pass;
+//! - [`row_conv`]: the second convolution, on the first's output rows, with its own backward pass;
+//! - [`flex`]: where those two operations run (burn's flex CPU backend), and their matrix product;
 //! - [`model`]: the [`ActorCritic`] in burn, with weight-file import and export;
 //! - [`loss`]: clipped surrogate (per-dimension or joint ratio), clipped value loss, entropy;
 //! - [`learner`]: one minibatch step (forward, loss, backward, Adam), data-parallel over shards;
@@ -21,12 +24,16 @@
 //! - [`schedule`]: linear decay of learning rate, β and ε;
 //! - [`trainer`]: rollouts, updates and early stopping ([`train`]).
 #![warn(missing_docs)]
+// One audited exception: the `gemm` call in `flex`.
+#![deny(unsafe_code)]
 
 pub mod bench;
 pub mod buffer;
 pub mod config;
 pub mod eval;
 pub mod exploration;
+pub mod first_conv;
+pub mod flex;
 pub mod gae;
 pub mod imitation;
 pub mod ipc;
@@ -35,6 +42,7 @@ pub mod loss;
 pub mod metrics;
 pub mod model;
 pub mod rollout;
+pub mod row_conv;
 pub mod run;
 pub mod schedule;
 pub mod trainer;

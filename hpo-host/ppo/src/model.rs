@@ -7,13 +7,13 @@
 //! every image (straight ahead at half the speed range: the CleanRL/SB3 practice of a
 //! small final actor layer), and a state-independent log-std of [`INITIAL_LOG_STD`].
 
+use crate::row_conv::{PatchGrid, row_conv};
 use burn::module::{ModuleVisitor, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
-use burn::tensor::ops::PadMode;
 use egodrive_shared::dims::{ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS};
 use egodrive_shared::network::TensorKind;
 use egodrive_shared::{NetworkShape, WeightFile};
@@ -118,45 +118,56 @@ impl ActorCritic {
 
     /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled).
     ///
-    /// Each convolution runs as one matrix product over its input's patches (the first's,
-    /// which need no gradient, copied on the host: `conv1_quads` or `image_patches`; the
-    /// second's gathered by `patches`): burn flex's direct convolution was the trainer's
-    /// bottleneck at our small channel counts, its matrix product (the `gemm` crate) is not.
-    /// Measured with `bench ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms,
-    /// 84×84 324 → 254 ms (with a training run beside it; the allocator did the rest, see the
-    /// binary's Cargo.toml).
+    /// On burn's flex CPU backend each convolution is an operation of our own with its own
+    /// backward pass ([`crate::first_conv`], [`crate::row_conv`]): per image, patches built
+    /// in cache and multiplied by burn flex's matrix product (the `gemm` crate). Elsewhere
+    /// each is one matrix product over all its patches (the first's copied on the host, the
+    /// second's gathered by one `select`). burn flex's direct convolution was the trainer's
+    /// bottleneck at our small channel counts, its matrix product is not. Measured with
+    /// `bench ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms, 84×84 324 → 254
+    /// ms with the patch matrices (2026-12-13, with a training run beside it; the allocator
+    /// did the rest, see the binary's Cargo.toml); the two operations took the 84×84 update
+    /// from 103–110 to 79–83 ms on one core (2026-12-18, README).
     /// [`ActorCritic::forward_reference`] keeps burn's `Conv2d` as the test oracle, for values
     /// and gradients (`tests/parity.rs`).
     pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
         let [b, _, side, _] = images.dims();
-        let device = images.device();
-        let pixels = images.into_data().try_to_vec::<f32>().unwrap_or_default();
-        self.forward_pixels(&pixels, b, side, &device)
-    }
-
-    /// [`ActorCritic::forward`] on `batch` CHW images of `side`² pixels in [0, 1] held on the
-    /// host (the images need no gradient, so the learner skips making them a tensor).
-    pub fn forward_pixels(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> ActorCriticOutput {
-        let (b, device) = (batch, device.clone());
         let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
-        let c1 = self.conv1.weight.dims()[0];
-        // Quads need an even output side (the paper's 20); the quick network's 9 keeps one
-        // position per row.
-        let (rows, order) = if out.is_multiple_of(2) {
-            (self.conv1_quads(pixels, b, side, &device), PixelOrder::Quads)
-        } else {
-            let cols = image_patches(pixels, b, side);
-            let cols = Tensor::<2>::from_data(
-                TensorData::new(cols, [b * out * out, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]),
-                &device,
-            );
-            let w1: Tensor<2> = self.conv1.weight.val().reshape([c1, IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL]);
-            (dense_conv(self.conv1.bias.as_ref().map(Param::val), cols, w1.transpose()), PixelOrder::RowMajor)
-        };
-        let x = self.conv2_rows(rows, order, b, out);
+        let (rows, pitch) = self.conv1_rows(images);
+        let x = self.conv2_rows(rows, b, out, pitch);
         let [b, h, w, c] = x.dims();
         // NHWC already: flattening gives the runtime's HWC order.
         self.heads(x.reshape([b, h * w * c]))
+    }
+
+    /// The first convolution and its ReLU as rows of channels, `[batch·out·pitch, c1]` in
+    /// (batch, y, x) order with x < pitch (positions x ≥ out lie past the output), and the
+    /// pitch.
+    fn conv1_rows(&self, images: Tensor<4>) -> (Tensor<2>, usize) {
+        let [b, _, side, _] = images.dims();
+        let device = images.device();
+        let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
+        let c1 = self.conv1.weight.dims()[0];
+        let bias = self.conv1.bias.as_ref().map(Param::val);
+        if crate::flex::supported(&device) {
+            let bias = bias.unwrap_or_else(|| Tensor::zeros([c1], &device));
+            let rows = relu(crate::first_conv::first_conv(images, self.conv1.weight.val(), bias));
+            return (rows, crate::first_conv::row_pitch(side));
+        }
+        let pixels = images.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let patch = IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL;
+        let cols =
+            Tensor::<2>::from_data(TensorData::new(image_patches(&pixels, b, side), [b * out * out, patch]), &device);
+        let w1: Tensor<2> = self.conv1.weight.val().reshape([c1, patch]);
+        (dense_conv(bias, cols, w1.transpose()), out)
+    }
+
+    /// [`ActorCritic::forward`] on `batch` CHW images of `side`² pixels in [0, 1] held on the
+    /// host.
+    pub fn forward_pixels(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> ActorCriticOutput {
+        let n = (batch * IMAGE_CHANNELS * side * side).min(pixels.len());
+        let images = TensorData::new(pixels[..n].to_vec(), [batch, IMAGE_CHANNELS, side, side]);
+        self.forward(Tensor::from_data(images, device))
     }
 
     /// The same network through burn's own `Conv2d` (the oracle of [`ActorCritic::forward`]).
@@ -287,62 +298,20 @@ fn dense_conv(bias: Option<Tensor<1>>, cols: Tensor<2>, weight: Tensor<2>) -> Te
     relu(y)
 }
 
-/// The order of the first convolution's output rows (one row of channels per position).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PixelOrder {
-    /// (batch, y, x)
-    RowMajor,
-    /// (batch, y / 2, x / 2, y % 2, x % 2): the 2×2 quads [`ActorCritic::conv1_quads`] makes.
-    Quads,
-}
-
-impl PixelOrder {
-    /// The row of position (`y`, `x`) of image `n` in a `side`² map.
-    fn row(self, n: usize, y: usize, x: usize, side: usize) -> usize {
-        match self {
-            Self::RowMajor => (n * side + y) * side + x,
-            Self::Quads => {
-                let g = side / 2;
-                (((n * g + y / 2) * g + x / 2) * 2 + y % 2) * 2 + x % 2
-            }
-        }
-    }
-}
-
 impl ActorCritic {
-    /// The first convolution over 2×2 quads of output positions at once: `[batch·out², c1]`
-    /// rows in [`PixelOrder::Quads`] order, for an even output side `out`.
-    ///
-    /// One row of patches per quad covers its four kernels' window (k + s)² and the product
-    /// has 4·c1 columns: the four kernels, each the weight zero-padded to the window at its
-    /// offset. Why: gemm vectorises along the output's short side, and with c1 = 16 channels
-    /// that side was one vector wide (by `perf`, its one-vector kernel ran a fifth of a paper
-    /// update, forward and the weight's gradient); 64 columns run its widest kernel. The
-    /// product does 2.25× the multiplications on a patch matrix 0.56× the size.
-    fn conv1_quads(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> Tensor<2> {
-        let (k, s, c) = (CONV1_KERNEL, CONV1_STRIDE, IMAGE_CHANNELS);
-        let window = k + s;
-        let out = (side - k) / s + 1;
-        let g = out / 2;
-        let cols = image_windows(pixels, batch, side, window, 2 * s, g);
-        let cols = Tensor::<2>::from_data(TensorData::new(cols, [batch * g * g, c * window * window]), device);
-        let c1 = self.conv1.weight.dims()[0];
-        let w = self.conv1.weight.val();
-        // (left, right, top, bottom) on the kernel's last two dims: kernel (dy, dx) of the
-        // quad starts s·dy rows and s·dx columns into the window.
-        let kernels = [(0, 0), (0, 1), (1, 0), (1, 1)]
-            .map(|(dy, dx)| w.clone().pad((s * dx, s * (1 - dx), s * dy, s * (1 - dy)), PadMode::Constant(0.0)));
-        let weight: Tensor<2> = Tensor::cat(kernels.to_vec(), 0).reshape([4 * c1, c * window * window]).transpose();
-        let bias = self.conv1.bias.as_ref().map(|b| b.val().repeat_dim(0, 4));
-        // Columns (dy, dx, channel), so each quad's four positions are consecutive rows.
-        dense_conv(bias, cols, weight).reshape([batch * g * g * 4, c1])
-    }
-
-    /// The second convolution on the first's output rows (`[batch·side², c1]` in `order`) →
-    /// NHWC `[batch, out, out, c2]`.
-    fn conv2_rows(&self, rows: Tensor<2>, order: PixelOrder, batch: usize, side: usize) -> Tensor<4> {
+    /// The second convolution on the first's output rows (`[batch·side·pitch, c1]` in
+    /// (batch, y, x) order, x < `pitch`, of which only x < `side` are read) → NHWC `[batch,
+    /// out, out, c2]`.
+    fn conv2_rows(&self, rows: Tensor<2>, batch: usize, side: usize, pitch: usize) -> Tensor<4> {
         let [cout, cin, k, _] = self.conv2.weight.dims();
-        let (cols, out) = patches(rows, order, batch, side, k, CONV2_STRIDE);
+        let device = rows.device();
+        if crate::flex::supported(&device) {
+            let grid = PatchGrid { batch, side, pitch, kernel: k, stride: CONV2_STRIDE };
+            let bias = self.conv2.bias.as_ref().map(Param::val).unwrap_or_else(|| Tensor::zeros([cout], &device));
+            let out = grid.out();
+            return relu(row_conv(rows, self.conv2.weight.val(), bias, grid)).reshape([batch, out, out, cout]);
+        }
+        let (cols, out) = patches(rows, batch, side, pitch, k, CONV2_STRIDE);
         // OIHW → rows in the patches' (ky, kx, c) order.
         let w: Tensor<2> = self.conv2.weight.val().permute([0, 2, 3, 1]).reshape([cout, k * k * cin]).transpose();
         dense_conv(self.conv2.bias.as_ref().map(Param::val), cols, w).reshape([batch, out, out, cout])
@@ -379,19 +348,20 @@ fn image_windows(pixels: &[f32], batch: usize, side: usize, window: usize, strid
 }
 
 /// The patches of a `kernel`×`kernel`, stride-`stride` convolution over a `side`² map held
-/// as rows of channels (`[batch·side², c]` in `order`): one row per output position (batch,
+/// as rows of channels (`[batch·side·pitch, c]` in (batch, y, x) order, x < `pitch`): one row per output position (batch,
 /// oy, ox), columns in (ky, kx, c) order, and the output side.
 ///
-/// One `select` of whole rows: a single gather forward, and backward autodiff's one
-/// scatter-add into one zeroed tensor of the map's size. The space-to-depth view with four
+/// One `select` of whole rows (the path off burn's flex backend; [`crate::row_conv`] on it):
+/// a single gather forward, and backward autodiff's one scatter-add into one zeroed tensor
+/// of the map's size. The space-to-depth view with four
 /// shifted slices and a concatenation it replaced copied the patches three times forward and
 /// zeroed four map-sized tensors backward (by `perf`, the slices' backward alone took 8 % of a
 /// paper-size update).
 fn patches(
     rows: Tensor<2>,
-    order: PixelOrder,
     batch: usize,
     side: usize,
+    pitch: usize,
     kernel: usize,
     stride: usize,
 ) -> (Tensor<2>, usize) {
@@ -403,7 +373,7 @@ fn patches(
             for ox in 0..out {
                 for ky in 0..kernel {
                     for kx in 0..kernel {
-                        index.push(order.row(n, oy * stride + ky, ox * stride + kx, side) as i64);
+                        index.push(((n * side + oy * stride + ky) * pitch + ox * stride + kx) as i64);
                     }
                 }
             }
