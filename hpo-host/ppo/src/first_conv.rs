@@ -4,11 +4,12 @@
 //! Why: as a matrix product over an im2col patch matrix, the paper network's first
 //! convolution streams 79 MB of patches (256 samples) from memory, forward and again for the
 //! weight's gradient, and uses each element for only 16 multiply-adds: by `perf` it ran at
-//! about half the rate of the update's other products (README, throughput). Here each image's
-//! patches are built in a buffer that stays in cache and multiplied at once, forward and in
-//! the backward pass, which rebuilds them instead of keeping them. The images never get a
-//! gradient (they are the network's input). burn's own `Conv2d` stays the test oracle
-//! (`tests/parity.rs`, values and gradients).
+//! about half the rate of the update's other products (README, throughput). Here the images
+//! are regrouped into 4×4 blocks ([`Blocks`]), no larger than the images, and the
+//! convolution is two products over views of each image's blocks, in cache, forward and for
+//! the weight's gradient, which reuses the blocks. The images never get a gradient (they are
+//! the network's input). burn's own `Conv2d` stays the test oracle (`tests/parity.rs`,
+//! values and gradients).
 //!
 //! [`first_conv`] runs on a flex device, with or without autodiff ([`crate::flex::supported`];
 //! other backends keep the plain patch-matrix product).
@@ -88,7 +89,7 @@ impl FirstConvBackend for Flex {
             // Zeroed image by image, while the regrouping that overwrites it is in cache.
             let start = blocks.len();
             blocks.resize(start + per_image, 0.0);
-            geometry.regroup(image, &mut blocks[start..]);
+            geometry.regroup(image, side, &mut blocks[start..]);
         }
         FlexTensor::from_data(TensorData::new(blocks, [batch, per_image / BLOCK, BLOCK]))
     }
@@ -155,8 +156,8 @@ impl<B: FirstConvBackend, C: CheckpointStrategy> FirstConvBackend for Autodiff<B
     }
 }
 
-/// The convolution before its ReLU of a batch of regrouped images (`blocks`, [`Blocks::len`]
-/// values each): `geometry.rows()` rows of `c1` channels per image, in (batch, y, x) order
+/// The convolution before its ReLU of a batch of regrouped images (`blocks`,
+/// [`Blocks::values_per_image`] values each): `geometry.rows()` rows of `c1` channels per image, in (batch, y, x) order
 /// with x in 0..=out. `weight` is OIHW, `bias` has `c1` values.
 ///
 /// One image at a time, in cache: two products over views of its blocks, no patch matrix.
@@ -216,7 +217,6 @@ const BLOCK: usize = IMAGE_CHANNELS * CONV1_STRIDE * CONV1_STRIDE;
 /// the product; regrouping copies it once.
 #[derive(Debug, Clone, Copy)]
 pub struct Blocks {
-    side: usize,
     out: usize,
     grid: usize,
 }
@@ -226,15 +226,14 @@ impl Blocks {
     pub fn new(side: usize) -> Self {
         let out = side.saturating_sub(CONV1_KERNEL) / CONV1_STRIDE + 1;
         // The kernel is two strides wide, so out + 1 blocks cover every output's window.
-        Self { side, out, grid: out + 1 }
+        Self { out, grid: out + 1 }
     }
 
     /// The geometry of a `[batch, grid² + 1, 48]` tensor of regrouped images.
     fn of(blocks: &FlexTensor) -> Self {
         let n = blocks.layout().shape()[1].saturating_sub(1);
         let grid = n.isqrt();
-        let out = grid.saturating_sub(1);
-        Self { side: (out - 1) * CONV1_STRIDE + CONV1_KERNEL, out, grid }
+        Self { out: grid.saturating_sub(1), grid }
     }
 
     /// Values per regrouped image: grid² blocks and one of zeros, which the last row's
@@ -253,10 +252,10 @@ impl Blocks {
         Strided { rows: self.rows(), cols: 2 * BLOCK, row_stride: BLOCK, col_stride: 1 }
     }
 
-    /// `image` (CHW) regrouped into `blocks` ([`Blocks::values_per_image`] values; the last block is left
-    /// as it is, zeros).
-    fn regroup(self, image: &[f32], blocks: &mut [f32]) {
-        let (g, s, side) = (self.grid, CONV1_STRIDE, self.side);
+    /// `image` (CHW, `side`² pixels) regrouped into `blocks` ([`Blocks::values_per_image`]
+    /// values; the last block is left as it is, zeros).
+    fn regroup(self, image: &[f32], side: usize, blocks: &mut [f32]) {
+        let (g, s) = (self.grid, CONV1_STRIDE);
         let (dst, _) = blocks.as_chunks_mut::<CONV1_STRIDE>();
         let mut dst = dst.iter_mut();
         for by in 0..g {
@@ -380,7 +379,7 @@ mod tests {
         assert_eq!(pitch, out + 1);
         let mut blocks = vec![0.0; batch * per_image];
         for (image, dst) in images.chunks_exact(IMAGE_CHANNELS * side * side).zip(blocks.chunks_exact_mut(per_image)) {
-            geometry.regroup(image, dst);
+            geometry.regroup(image, side, dst);
         }
         let rows = conv_output(&geometry, c1, &blocks, &weight, &bias);
         assert_eq!(rows.len(), batch * out * pitch * c1);

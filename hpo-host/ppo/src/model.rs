@@ -127,7 +127,7 @@ impl ActorCritic {
     /// `bench ppo`, one minibatch update of 256: 42×42 network 74 → 32 ms, 84×84 324 → 254
     /// ms with the patch matrices (2026-12-13, with a training run beside it; the allocator
     /// did the rest, see the binary's Cargo.toml); the two operations took the 84×84 update
-    /// from 103–110 to 79–83 ms on one core (2026-12-18, README).
+    /// from 107 to 77 ms on one core (2026-12-18, README).
     /// [`ActorCritic::forward_reference`] keeps burn's `Conv2d` as the test oracle, for values
     /// and gradients (`tests/parity.rs`).
     pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
@@ -305,13 +305,13 @@ impl ActorCritic {
     fn conv2_rows(&self, rows: Tensor<2>, batch: usize, side: usize, pitch: usize) -> Tensor<4> {
         let [cout, cin, k, _] = self.conv2.weight.dims();
         let device = rows.device();
+        let grid = PatchGrid { batch, side, pitch, kernel: k, stride: CONV2_STRIDE };
         if crate::flex::supported(&device) {
-            let grid = PatchGrid { batch, side, pitch, kernel: k, stride: CONV2_STRIDE };
             let bias = self.conv2.bias.as_ref().map(Param::val).unwrap_or_else(|| Tensor::zeros([cout], &device));
             let out = grid.out();
             return relu(row_conv(rows, self.conv2.weight.val(), bias, grid)).reshape([batch, out, out, cout]);
         }
-        let (cols, out) = patches(rows, batch, side, pitch, k, CONV2_STRIDE);
+        let (cols, out) = patches(rows, grid);
         // OIHW → rows in the patches' (ky, kx, c) order.
         let w: Tensor<2> = self.conv2.weight.val().permute([0, 2, 3, 1]).reshape([cout, k * k * cin]).transpose();
         dense_conv(self.conv2.bias.as_ref().map(Param::val), cols, w).reshape([batch, out, out, cout])
@@ -320,25 +320,18 @@ impl ActorCritic {
 
 /// The first convolution's patches of `batch` CHW images of `side`² pixels: one row per
 /// output position (batch, oy, ox), columns in (c, ky, kx) order, i.e. the OIHW weight
-/// flattened.
+/// flattened. The images need no gradient, so this is plain copying, a kernel row at a time.
 fn image_patches(pixels: &[f32], batch: usize, side: usize) -> Vec<f32> {
-    let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
-    image_windows(pixels, batch, side, CONV1_KERNEL, CONV1_STRIDE, out)
-}
-
-/// The `window`² squares of `batch` CHW images of `side`² pixels, `count`² per image, one
-/// every `stride` pixels: one row per square (batch, y, x), columns in (c, wy, wx) order. The
-/// images need no gradient, so this is plain copying, a window's row at a time.
-fn image_windows(pixels: &[f32], batch: usize, side: usize, window: usize, stride: usize, count: usize) -> Vec<f32> {
-    let c = IMAGE_CHANNELS;
-    let mut cols = Vec::with_capacity(batch * count * count * c * window * window);
+    let (c, k, s) = (IMAGE_CHANNELS, CONV1_KERNEL, CONV1_STRIDE);
+    let out = (side - k) / s + 1;
+    let mut cols = Vec::with_capacity(batch * out * out * c * k * k);
     for image in pixels.chunks_exact(c * side * side).take(batch) {
-        for y in 0..count {
-            for x in 0..count {
+        for y in 0..out {
+            for x in 0..out {
                 for plane in image.chunks_exact(side * side) {
-                    for wy in 0..window {
-                        let start = (y * stride + wy) * side + x * stride;
-                        cols.extend_from_slice(&plane[start..start + window]);
+                    for ky in 0..k {
+                        let start = (y * s + ky) * side + x * s;
+                        cols.extend_from_slice(&plane[start..start + k]);
                     }
                 }
             }
@@ -357,29 +350,14 @@ fn image_windows(pixels: &[f32], batch: usize, side: usize, window: usize, strid
 /// shifted slices and a concatenation it replaced copied the patches three times forward and
 /// zeroed four map-sized tensors backward (by `perf`, the slices' backward alone took 8 % of a
 /// paper-size update).
-fn patches(
-    rows: Tensor<2>,
-    batch: usize,
-    side: usize,
-    pitch: usize,
-    kernel: usize,
-    stride: usize,
-) -> (Tensor<2>, usize) {
+fn patches(rows: Tensor<2>, grid: PatchGrid) -> (Tensor<2>, usize) {
     let c = rows.dims()[1];
-    let out = (side - kernel) / stride + 1;
-    let mut index = Vec::with_capacity(batch * out * out * kernel * kernel);
-    for n in 0..batch {
-        for oy in 0..out {
-            for ox in 0..out {
-                for ky in 0..kernel {
-                    for kx in 0..kernel {
-                        index.push(((n * side + oy * stride + ky) * pitch + ox * stride + kx) as i64);
-                    }
-                }
-            }
-        }
+    let (out, k) = (grid.out(), grid.kernel);
+    let mut index = Vec::with_capacity(grid.batch * out * out * k * k);
+    for n in 0..grid.batch {
+        grid.for_each_in(n, |row| index.push(row as i64));
     }
     let len = index.len();
     let index = Tensor::<1, Int>::from_data(TensorData::new(index, [len]), &rows.device());
-    (rows.select(0, index).reshape([batch * out * out, kernel * kernel * c]), out)
+    (rows.select(0, index).reshape([grid.batch * out * out, k * k * c]), out)
 }

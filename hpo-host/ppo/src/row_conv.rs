@@ -57,7 +57,7 @@ impl PatchGrid {
 
     /// Calls `f(input row)` for every element of every patch of map `n`, in order: patch rows
     /// (oy, ox), kernel elements (ky, kx).
-    fn for_each_in(self, n: usize, mut f: impl FnMut(usize)) {
+    pub(crate) fn for_each_in(self, n: usize, mut f: impl FnMut(usize)) {
         let (out, k, s) = (self.out(), self.kernel, self.stride);
         for oy in 0..out {
             for ox in 0..out {
