@@ -45,6 +45,12 @@ pub struct PpoConfig {
     /// exploration do the same), which a trajectory replanned at 10 Hz needs before a lateral
     /// perturbation moves the car. Default 0 (ML-Agents: independent draws).
     pub noise_correlation: f32,
+    /// Correlation length of the exploration noise across the six knots of one plan, in
+    /// knots: lateral offsets (and speeds) of knots j and k correlate by
+    /// exp(−(j−k)²/(2·length²)), every draw still standard normal, so the per-dimension
+    /// ratio is unchanged. A smooth perturbation is a plan the cage's limit repair keeps;
+    /// independent draws make a zig-zag it discards. Default 0 (independent knots).
+    pub knot_noise_length: f32,
     /// Data-parallel shards of each minibatch, each on its own thread (see `learner`). The
     /// gradients are summed in shard order, so a run is reproducible for a given value on any
     /// machine; different values agree to float rounding per step. Default 1: 2 makes the
@@ -81,6 +87,7 @@ impl Default for PpoConfig {
             ratio: RatioMode::PerDimension,
             adam_epsilon: 1e-8,
             noise_correlation: 0.0,
+            knot_noise_length: 0.0,
             learner_shards: 1,
             initial_log_std: None,
             critic_warmup_updates: 0,
@@ -316,6 +323,9 @@ impl TrainConfig {
         if !(p.noise_correlation >= 0.0 && p.noise_correlation < 1.0) {
             return bad("ppo.noise_correlation", "must be in [0, 1)");
         }
+        if !(p.knot_noise_length >= 0.0 && p.knot_noise_length <= 100.0) {
+            return bad("ppo.knot_noise_length", "must be in [0, 100] knots");
+        }
         if p.learner_shards == 0 || p.learner_shards > p.batch_size {
             return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
         }
@@ -357,6 +367,9 @@ mod tests {
         let mut c = TrainConfig::preset(Preset::Quick);
         c.ppo.gamma = 1.5;
         assert_eq!(c.check().unwrap_err().key, "ppo.gamma");
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.ppo.knot_noise_length = f32::NAN;
+        assert_eq!(c.check().unwrap_err().key, "ppo.knot_noise_length");
         let e = TrainConfig::from_toml("[ppo]\nbatchsize = 3\n").unwrap_err();
         assert!(e.to_string().contains("batchsize"), "{e}");
     }

@@ -8,8 +8,14 @@
 //! trajectory replanned at 10 Hz needs that: one decision's lateral offset is replaced by the
 //! next one's before the car has moved sideways. ρ = 0 gives ML-Agents' independent draws,
 //! bit for bit the same stream.
+//!
+//! Optionally the draws are also correlated across the six knots of one plan, lateral
+//! offsets among themselves and speeds among themselves (a squared-exponential kernel of
+//! `length` knots, each marginal still standard normal). Independent draws per knot make a
+//! zig-zag plan that the cage's limit repair throws away almost entirely; a smooth draw is a
+//! plan the repair keeps more of, so the exploring action is the one executed.
 
-use egodrive_shared::dims::ACTION_DIM;
+use egodrive_shared::dims::{ACTION_DIM, KNOTS};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -19,12 +25,28 @@ pub struct ExplorationNoise {
     rho: f32,
     draws: Vec<[f32; ACTION_DIM]>,
     fresh: Vec<bool>,
+    /// Lower-triangular factor of the knots' correlation; `None`: independent knots.
+    across_knots: Option<[[f32; KNOTS]; KNOTS]>,
+    mixed: Vec<[f32; ACTION_DIM]>,
 }
 
 impl ExplorationNoise {
     /// Noise for `agents` agents with decision-to-decision correlation `rho` ∈ [0, 1).
     pub fn new(agents: usize, rho: f32) -> Self {
-        Self { rho, draws: vec![[0.0; ACTION_DIM]; agents], fresh: vec![true; agents] }
+        Self {
+            rho,
+            draws: vec![[0.0; ACTION_DIM]; agents],
+            fresh: vec![true; agents],
+            across_knots: None,
+            mixed: vec![[0.0; ACTION_DIM]; agents],
+        }
+    }
+
+    /// The same noise, correlated across knots with correlation exp(−(j−k)²/(2·length²))
+    /// between knots j and k (`length` in knots; 0 keeps them independent).
+    pub fn with_knot_correlation(mut self, length: f32) -> Self {
+        self.across_knots = (length > 0.0).then(|| cholesky_unit(length));
+        self
     }
 
     /// The next decision's draws for every agent (agent order, then dimension order).
@@ -38,7 +60,16 @@ impl ExplorationNoise {
             }
             *fresh = false;
         }
-        &self.draws
+        let Some(factor) = &self.across_knots else { return &self.draws };
+        for (w, z) in self.draws.iter().zip(self.mixed.iter_mut()) {
+            // Lateral offsets are the even outputs, speeds the odd ones.
+            for parity in 0..2 {
+                for (j, row) in factor.iter().enumerate() {
+                    z[2 * j + parity] = row.iter().enumerate().map(|(k, l)| l * w[2 * k + parity]).sum();
+                }
+            }
+        }
+        &self.mixed
     }
 
     /// Agent `agent`'s episode ended: its next draw is independent of the last.
@@ -47,6 +78,30 @@ impl ExplorationNoise {
             *f = true;
         }
     }
+}
+
+/// The Cholesky factor of the squared-exponential correlation over the knots, its rows
+/// scaled to unit length so that every mixed draw is exactly standard normal (the jitter
+/// that keeps the factorisation stable would otherwise add to the variance).
+fn cholesky_unit(length: f32) -> [[f32; KNOTS]; KNOTS] {
+    let mut c = [[0.0f64; KNOTS]; KNOTS];
+    for (j, row) in c.iter_mut().enumerate() {
+        for (k, v) in row.iter_mut().enumerate() {
+            let d = j as f64 - k as f64;
+            *v = (-d * d / (2.0 * (length as f64).powi(2))).exp() + if j == k { 1e-6 } else { 0.0 };
+        }
+    }
+    let mut l = [[0.0f64; KNOTS]; KNOTS];
+    for j in 0..KNOTS {
+        for k in 0..=j {
+            let dot: f64 = (0..k).map(|m| l[j][m] * l[k][m]).sum();
+            l[j][k] = if j == k { (c[j][j] - dot).max(1e-12).sqrt() } else { (c[j][k] - dot) / l[k][k] };
+        }
+    }
+    l.map(|row| {
+        let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+        row.map(|v| (v / norm) as f32)
+    })
 }
 
 #[cfg(test)]
@@ -95,5 +150,39 @@ mod tests {
         assert!(moved(&first[0], &second[0]) < 0.1 * ACTION_DIM as f32 * 0.5);
         assert!(moved(&first[1], &second[1]) > 2.0, "agent 1 restarted");
         noise.restart(7); // out of range: ignored
+    }
+
+    #[test]
+    fn knot_correlated_noise_is_standard_normal_and_smooth() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let mut noise = ExplorationNoise::new(1, 0.0).with_knot_correlation(2.0);
+        let n = 40_000;
+        let draws: Vec<[f32; ACTION_DIM]> = (0..n).map(|_| noise.next(&mut rng)[0]).collect();
+        let moment = |f: &dyn Fn(&[f32; ACTION_DIM]) -> f64| draws.iter().map(f).sum::<f64>() / n as f64;
+        for dim in 0..ACTION_DIM {
+            let var = moment(&|z| (z[dim] as f64).powi(2));
+            assert!((var - 1.0).abs() < 0.04, "dimension {dim}: variance {var}");
+        }
+        for parity in 0..2 {
+            for k in 0..KNOTS - 1 {
+                let (a, b) = (2 * k + parity, 2 * (k + 1) + parity);
+                let corr = moment(&|z| z[a] as f64 * z[b] as f64);
+                let want = (-1.0f64 / 8.0).exp();
+                assert!((corr - want).abs() < 0.03, "knots {k},{}: correlation {corr}, want {want}", k + 1);
+            }
+        }
+        // Lateral offsets and speeds stay independent of each other.
+        let cross = moment(&|z| z[0] as f64 * z[1] as f64);
+        assert!(cross.abs() < 0.03, "lateral-speed correlation {cross}");
+    }
+
+    #[test]
+    fn knot_length_zero_is_the_independent_stream() {
+        let (mut a, mut b) = (ChaCha8Rng::seed_from_u64(4), ChaCha8Rng::seed_from_u64(4));
+        let mut plain = ExplorationNoise::new(3, 0.9);
+        let mut zero = ExplorationNoise::new(3, 0.9).with_knot_correlation(0.0);
+        for _ in 0..10 {
+            assert_eq!(plain.next(&mut a), zero.next(&mut b));
+        }
     }
 }

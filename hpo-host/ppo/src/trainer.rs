@@ -282,7 +282,7 @@ pub fn train_with(
     let mut learner = Learner::new(model, p.adam_epsilon, p.learner_shards, side, &device);
     let mut policy_bytes = export(learner.model(), start)?;
     // Carried across updates: an episode's noise does not restart at an update boundary.
-    let mut noise = ExplorationNoise::new(n, p.noise_correlation);
+    let mut noise = ExplorationNoise::new(n, p.noise_correlation).with_knot_correlation(p.knot_noise_length);
     let mut expert = cfg.imitation.as_ref().map(|i| Expert::new(i.expert(), cfg.sim.trajectory));
     if expert.is_some() && rollout.world().is_none() {
         return Err(TrainError::ImitationNeedsWorld);
