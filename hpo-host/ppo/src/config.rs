@@ -53,9 +53,10 @@ pub struct PpoConfig {
     pub knot_noise_length: f32,
     /// Data-parallel shards of each minibatch, each on its own thread (see `learner`). The
     /// gradients are summed in shard order, so a run is reproducible for a given value on any
-    /// machine; different values agree to float rounding per step. Default 1: 2 makes the
-    /// update 1.8x faster on 2 cores, but quick runs with 2 ended lower on 4 of training seeds
-    /// 1-5 (mean held-out return 161 against 177), which is not explained yet (README).
+    /// machine; different values agree to float rounding per step. Default 1, because a study
+    /// runs two trials at once on two cores; 2 makes one run's update 1.8x faster there. Seeds
+    /// 1-5 learn as well with either on build 3621ba5 (held-out return 165.0 both, README); an
+    /// earlier build's gap (161 against 177) is in docs/lap-target.md.
     pub learner_shards: usize,
     /// log σ of every action dimension at the start of the run, replacing the documented
     /// initialisation's (`model::INITIAL_LOG_STD`, −1.6) or an `init_policy`'s. Unset by

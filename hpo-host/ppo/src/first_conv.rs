@@ -4,7 +4,7 @@
 //! Why: as a matrix product over an im2col patch matrix, the paper network's first
 //! convolution streams 79 MB of patches (256 samples) from memory, forward and again for the
 //! weight's gradient, and uses each element for only 16 multiply-adds: by `perf` it ran at
-//! about half the rate of the update's other products (README, throughput). Here the images
+//! about half the rate of the update's other products (docs/throughput.md). Here the images
 //! are regrouped into 4×4 blocks ([`Blocks`]), no larger than the images, and the
 //! convolution is two products over views of each image's blocks, in cache, forward and for
 //! the weight's gradient, which reuses the blocks. The images never get a gradient (they are

@@ -4,8 +4,9 @@
 //! own states, Ross et al. 2011, instead of a fixed demonstration set).
 //!
 //! Why: PPO fine-tuning of an imitated policy gives its lane changes up before their reward is
-//! seen (README, "Fine-tuning the imitated policy"); the term keeps them while its weight
-//! decays, so PPO takes over from a policy that still passes obstacles.
+//! seen (docs/lap-target.md, "Fine-tuning the imitated policy"); the term is meant to keep
+//! them while its weight decays, so that PPO takes over from a policy that still passes
+//! obstacles. Measured, it cut collisions but did not keep the passes (same file).
 
 use egodrive_shared::dims::{ACTION_DIM, KNOTS};
 use egodrive_shared::{Trajectory, TrajectoryConfig};
