@@ -1,26 +1,30 @@
 //! How a policy's approaches to an obstacle in its path end (issue #4's lap target).
 //!
 //! ```text
-//! cargo run --release -p egodrive-ppo --example approaches -- CONFIG POLICY SEEDS [trace]
+//! cargo run --release -p egodrive-ppo --example approaches -- CONFIG POLICY SEEDS [trace] [sampled]
 //! ```
 //!
-//! Runs the deterministic policy through the runtime, with `CONFIG`'s simulator and limits, on
+//! Runs the deterministic policy (with `sampled`: the policy as it explores in training, its
+//! mean plus σ times the trainer's exploration noise with `CONFIG`'s correlations, seeded by
+//! the episode's seed) through the runtime, with `CONFIG`'s simulator and limits, on
 //! the first `SEEDS` held-out seeds, every agent for the config's episode length. An approach
 //! begins when an active obstacle is 0–30 m ahead of the car along the track and within 1.8 m
 //! of it laterally, so that it stands in the car's path. It is followed whatever the car does
 //! sideways, and ends as a pass (the obstacle falls behind the car), a stop (the car under 0.3 m/s with the obstacle within 15 m; the agent is
 //! not followed further, since the cage holds it there), or with the episode (a termination is
-//! counted). `trace` also prints agent 0's decisions during each approach: the plan's last
-//! lateral knot as the network planned it, where the executed trajectory ends, the limit
+//! counted). `trace` also prints agent 0's decisions during each approach: the six knots the
+//! network planned (its mean), the last lateral knot, where the executed trajectory ends, the limit
 //! repair's blend and the obstacle rule's stop distance.
 
 use egodrive_ppo::config::TrainConfig;
 use egodrive_ppo::eval::held_out_seeds;
+use egodrive_ppo::exploration::ExplorationNoise;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::Command;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::AlignedBytes;
 use egodrive_sim::{VecEnv, World};
+use rand::SeedableRng;
 
 type Error = Box<dyn std::error::Error>;
 
@@ -51,14 +55,15 @@ fn in_path(world: &World, i: usize) -> Option<(usize, f32)> {
 
 fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().collect();
-    let usage = "approaches CONFIG POLICY SEEDS [trace]";
+    let usage = "approaches CONFIG POLICY SEEDS [trace] [sampled]";
     let (Some(config), Some(policy), Some(seeds)) = (args.get(1), args.get(2), args.get(3)) else {
         return Err(usage.into());
     };
     let cfg = TrainConfig::from_toml(&std::fs::read_to_string(config)?)?;
     cfg.check()?;
     let weights = AlignedBytes::from_slice(&std::fs::read(policy)?);
-    let trace = args.get(4).is_some_and(|a| a == "trace");
+    let trace = args.iter().skip(4).any(|a| a == "trace");
+    let sampled = args.iter().skip(4).any(|a| a == "sampled");
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
     let mut env = VecEnv::new(cfg.sim.clone())?;
     let agents = env.len();
@@ -68,14 +73,19 @@ fn main() -> Result<(), Error> {
     let mut tally = Tally::default();
     for seed in held_out_seeds(seeds.parse()?) {
         env.reset(seed);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut noise =
+            ExplorationNoise::new(agents, cfg.ppo.noise_correlation).with_knot_correlation(cfg.ppo.knot_noise_length);
         let mut commands = vec![Command::default(); agents];
         // Per agent: the obstacle being approached, and whether the agent is no longer followed.
         let mut approaching: Vec<Option<usize>> = vec![None; agents];
         let mut finished = vec![false; agents];
         for step in 0..cfg.sim.max_episode_steps {
+            let draws = noise.next(&mut rng).to_vec();
             for (i, (runtime, cmd)) in runtimes.iter_mut().zip(commands.iter_mut()).enumerate() {
                 let obs = &env.observations()[i];
-                runtime.step(obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
+                let mode = if sampled { Mode::Sampled(draws[i]) } else { Mode::Deterministic };
+                runtime.step(obs, mode, obs.header.timestamp_ns, cmd);
                 if finished[i] {
                     continue;
                 }
@@ -106,6 +116,13 @@ fn main() -> Result<(), Error> {
                 if trace && i == 0 {
                     let planned = cmd.policy.mean[ACTION_DIM - 2] * cfg.sim.trajectory.lateral_range;
                     let end = cmd.trajectory.points[cmd.trajectory.points.len() - 1].y;
+                    let range = cfg.sim.trajectory;
+                    let lateral: Vec<String> =
+                        (0..6).map(|k| format!("{:+.1}", cmd.policy.mean[2 * k] * range.lateral_range)).collect();
+                    let speed: Vec<String> = (0..6)
+                        .map(|k| format!("{:.1}", (cmd.policy.mean[2 * k + 1] + 1.0) * 0.5 * range.speed_range))
+                        .collect();
+                    println!("   planned knots: lateral [{}] m, speed [{}] m/s", lateral.join(" "), speed.join(" "));
                     println!(
                         "seed {seed} t{step:4} ahead {x:5.1} m, d {:+.2}, obstacle d {:+.2}, v {:4.1} | \
                          last knot {planned:+.1} m, executed end y {end:+.2} m, blend {:.2}, stop {:.1} m",
@@ -122,6 +139,9 @@ fn main() -> Result<(), Error> {
                 }
             }
             for (i, s) in env.step(&commands)?.iter().enumerate() {
+                if s.done() {
+                    noise.restart(i);
+                }
                 if s.done() && !finished[i] {
                     tally.terminated += usize::from(s.terminated);
                     finished[i] = true;

@@ -36,12 +36,11 @@
 //! the label's); the same on a third as many labelled decisions that no fit trains on (the
 //! expert driving, episodes of other seeds); then an evaluation on 6 held-out seeds.
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use egodrive_ppo::config::{Preset, TrainConfig};
 use egodrive_ppo::eval::{evaluate_policy, held_out_seeds};
-use egodrive_ppo::imitation::Expert;
+use egodrive_ppo::imitation::{Demonstrations, Expert, clone_pass};
 use egodrive_ppo::model::ActorCritic;
 use egodrive_ppo::trainer::network_input;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
@@ -203,31 +202,13 @@ fn main() -> Result<(), Error> {
         let mut order: Vec<usize> = (0..total)
             .flat_map(|j| std::iter::repeat_n(j, if data.manoeuvres[j] == Manoeuvre::Keeping { 1 } else { repeat }))
             .collect();
+        let demos = Demonstrations { images: &data.images, labels: &data.labels, side };
         for e in 0..passes {
             order.shuffle(&mut rng);
-            let (mut sum, mut count) = (0.0, 0);
-            for chunk in order.chunks(256).filter(|c| c.len() >= 128) {
-                let b = chunk.len();
-                let mut pix = Vec::with_capacity(b * px);
-                let mut lab = Vec::with_capacity(b * ACTION_DIM);
-                for &j in chunk {
-                    pix.extend(data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0));
-                    lab.extend_from_slice(&data.labels[j * ACTION_DIM..(j + 1) * ACTION_DIM]);
-                }
-                let target = Tensor::<2>::from_data(TensorData::new(lab, [b, ACTION_DIM]), &device);
-                let out = model.forward_pixels(&pix, b, side, &device);
-                // The value and log-std outputs join the loss with weight 0: an output that the
-                // backward pass never reaches stays registered in burn's autodiff graph, and the
-                // graph's bookkeeping then grew until it took 89 % of the CPU in a 100-pass fit.
-                let unused = (out.value.sum() + out.log_std.sum()).mul_scalar(0.0);
-                let loss = (out.mean - target).square().mean() + unused;
-                sum += loss.clone().detach().into_scalar::<f32>();
-                count += 1;
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(lr, model, grads);
-            }
+            let (fitted, mse) = clone_pass(model, &mut optim, &demos, &order, lr, &device);
+            model = fitted;
             if e < 2 || e + 1 == passes || (e + 1) % 10 == 0 {
-                println!("  epoch {e}: mse {:.5} ({:.1}s)", sum / count.max(1) as f32, t1.elapsed().as_secs_f32());
+                println!("  epoch {e}: mse {mse:.5} ({:.1}s)", t1.elapsed().as_secs_f32());
             }
         }
         let [keeping, beginning, changing] = lateral_errors(Some(&model), &data, side)?;

@@ -8,11 +8,16 @@
 //! them while its weight decays, so that PPO takes over from a policy that still passes
 //! obstacles. Measured, it cut collisions but did not keep the passes (same file).
 
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::TensorData;
 use egodrive_shared::dims::{ACTION_DIM, KNOTS};
 use egodrive_shared::{Trajectory, TrajectoryConfig};
 use egodrive_sim::drivers::BaselineConfig;
 use egodrive_sim::{BaselineDriver, World};
 use serde::{Deserialize, Serialize};
+
+use crate::model::ActorCritic;
 
 /// The `[imitation]` section of a training config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -113,6 +118,65 @@ pub fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
         a[2 * k + 1] = ((p.speed + u * (q.speed - p.speed)) / cfg.speed_range * 2.0 - 1.0).clamp(-1.0, 1.0);
     }
     a
+}
+
+/// Labelled decisions for a behaviour-cloning fit: network inputs (bytes, CHW, `side`² pixels
+/// per channel, as [`network_input`](crate::trainer::network_input) makes them) and one action
+/// label per decision.
+#[derive(Debug, Clone, Copy)]
+pub struct Demonstrations<'a> {
+    /// The decisions' network inputs, one after another.
+    pub images: &'a [u8],
+    /// The decisions' labels, [`ACTION_DIM`] each.
+    pub labels: &'a [f32],
+    /// Side of the network input, pixels.
+    pub side: usize,
+}
+
+/// One pass of behaviour cloning: the decisions of `order` (indices into `demos`, repeats
+/// allowed) in minibatches of 256 (a last one under 128 is dropped), each one Adam step on the
+/// mean squared error between the policy's mean and the labels. Returns the model and the
+/// pass's mean loss. Used by the imitation examples (`dagger`, `self_imitation`).
+pub fn clone_pass(
+    mut model: ActorCritic,
+    optim: &mut ModuleOptimizer,
+    demos: &Demonstrations<'_>,
+    order: &[usize],
+    learning_rate: f64,
+    device: &Device,
+) -> (ActorCritic, f32) {
+    let px = 3 * demos.side * demos.side;
+    let (mut sum, mut count) = (0.0, 0);
+    for chunk in order.chunks(256).filter(|c| c.len() >= 128) {
+        let b = chunk.len();
+        let mut pix = Vec::with_capacity(b * px);
+        let mut lab = Vec::with_capacity(b * ACTION_DIM);
+        for &j in chunk {
+            let (Some(image), Some(label)) =
+                (demos.images.get(j * px..(j + 1) * px), demos.labels.get(j * ACTION_DIM..(j + 1) * ACTION_DIM))
+            else {
+                continue;
+            };
+            pix.extend(image.iter().map(|v| *v as f32 / 255.0));
+            lab.extend_from_slice(label);
+        }
+        let b = lab.len() / ACTION_DIM;
+        if b == 0 {
+            continue;
+        }
+        let target = Tensor::<2>::from_data(TensorData::new(lab, [b, ACTION_DIM]), device);
+        let out = model.forward_pixels(&pix, b, demos.side, device);
+        // The value and log-std outputs join the loss with weight 0: an output that the backward
+        // pass never reaches stays registered in burn's autodiff graph, and the graph's
+        // bookkeeping then grew until it took 89 % of the CPU in a 100-pass fit.
+        let unused = (out.value.sum() + out.log_std.sum()).mul_scalar(0.0);
+        let loss = (out.mean - target).square().mean() + unused;
+        sum += loss.clone().detach().into_scalar::<f32>();
+        count += 1;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(learning_rate, model, grads);
+    }
+    (model, sum / count.max(1) as f32)
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! Imitation kept in the PPO loss (`imitation`): the expert's labels reach the learner, the
 //! term pulls the policy's mean toward them and nothing else, its weight follows its schedule,
-//! and a rollout without a world to label from is refused.
+//! and a rollout without a world to label from is refused. The examples' behaviour-cloning
+//! pass fits the mean to its labels and nothing else.
 
 mod common;
 #[path = "../../../runtime/tests/support/mod.rs"]
@@ -8,7 +9,7 @@ mod support;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use egodrive_ppo::imitation::{Expert, ImitationConfig, action_of};
+use egodrive_ppo::imitation::{Demonstrations, Expert, ImitationConfig, action_of, clone_pass};
 use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
 use egodrive_ppo::loss::RatioMode;
 use egodrive_ppo::rollout::{InProcess, Rollout};
@@ -97,6 +98,39 @@ fn the_term_pulls_the_mean_to_the_expert_on_two_shards_and_leaves_log_std_alone(
     let (f0, f1) = (weights(&Learner::new(start, 1e-8, 1, side, &device), &shape), weights(&with, &shape));
     let (w0, w1) = (WeightFile::parse(&f0).unwrap(), WeightFile::parse(&f1).unwrap());
     assert_eq!(w0.tensor(TensorKind::ActorLogStd), w1.tensor(TensorKind::ActorLogStd));
+}
+
+#[test]
+fn a_cloning_pass_fits_the_mean_to_the_labels_and_leaves_log_std_alone() {
+    let device = Device::flex().autodiff();
+    let shape = support::SMALL;
+    let side = shape.input_side();
+    let b = 160;
+    let images: Vec<u8> = noise(b * 3 * side * side, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
+    let labels: Vec<f32> = noise(b * 12, 7.0).iter().map(|v| 0.6 * v).collect();
+    let demos = Demonstrations { images: &images, labels: &labels, side };
+    let start = ActorCritic::init(&shape, 3, &device);
+    let learner = |m: &ActorCritic| Learner::new(m.clone(), 1e-8, 1, side, &device);
+    let before = distance(&learner(&start), side, b, &labels);
+    let mut optim = burn::optim::AdamConfig::new().init();
+    // An index past the data is skipped, not a panic.
+    let order: Vec<usize> = (0..b).chain([b + 5]).collect();
+    let (mut model, first) = clone_pass(start.clone(), &mut optim, &demos, &order, 3e-3, &device);
+    let mut last = first;
+    for _ in 0..80 {
+        (model, last) = clone_pass(model, &mut optim, &demos, &order, 3e-3, &device);
+    }
+    let after = distance(&learner(&model), side, b, &labels);
+    println!("cloning loss {first} -> {last}; squared distance to the labels {before} -> {after}");
+    assert!(last < 0.5 * first, "{first} -> {last}");
+    assert!(after < 0.5 * before, "{before} -> {after}");
+    let (f0, f1) = (weights(&learner(&start), &shape), weights(&learner(&model), &shape));
+    let (w0, w1) = (WeightFile::parse(&f0).unwrap(), WeightFile::parse(&f1).unwrap());
+    assert_eq!(w0.tensor(TensorKind::ActorLogStd), w1.tensor(TensorKind::ActorLogStd));
+    // A pass over fewer than 128 decisions takes no step.
+    let (same, loss) = clone_pass(model.clone(), &mut optim, &demos, &order[..100], 3e-3, &device);
+    assert_eq!(loss, 0.0);
+    assert_eq!(weights(&learner(&same), &shape)[..], weights(&learner(&model), &shape)[..]);
 }
 
 #[test]
