@@ -19,7 +19,7 @@
 use egodrive_ppo::config::TrainConfig;
 use egodrive_ppo::eval::held_out_seeds;
 use egodrive_ppo::exploration::ExplorationNoise;
-use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_runtime::{Knots, Mode, Runtime, RuntimeConfig};
 use egodrive_shared::Command;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::AlignedBytes;
@@ -116,12 +116,9 @@ fn main() -> Result<(), Error> {
                 if trace && i == 0 {
                     let planned = cmd.policy.mean[ACTION_DIM - 2] * cfg.sim.trajectory.lateral_range;
                     let end = cmd.trajectory.points[cmd.trajectory.points.len() - 1].y;
-                    let range = cfg.sim.trajectory;
-                    let lateral: Vec<String> =
-                        (0..6).map(|k| format!("{:+.1}", cmd.policy.mean[2 * k] * range.lateral_range)).collect();
-                    let speed: Vec<String> = (0..6)
-                        .map(|k| format!("{:.1}", (cmd.policy.mean[2 * k + 1] + 1.0) * 0.5 * range.speed_range))
-                        .collect();
+                    let knots = Knots::from_action(&cmd.policy.mean, &cfg.sim.trajectory);
+                    let lateral: Vec<String> = knots.lateral.iter().map(|y| format!("{y:+.1}")).collect();
+                    let speed: Vec<String> = knots.speed.iter().map(|v| format!("{v:.1}")).collect();
                     println!("   planned knots: lateral [{}] m, speed [{}] m/s", lateral.join(" "), speed.join(" "));
                     println!(
                         "seed {seed} t{step:4} ahead {x:5.1} m, d {:+.2}, obstacle d {:+.2}, v {:4.1} | \
