@@ -23,15 +23,14 @@ use egodrive_runtime::{Knots, Mode, Runtime, RuntimeConfig};
 use egodrive_shared::Command;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::AlignedBytes;
-use egodrive_sim::{VecEnv, World};
+use egodrive_sim::VecEnv;
 use rand::SeedableRng;
 
-type Error = Box<dyn std::error::Error>;
+#[path = "support/approach.rs"]
+mod approach;
+use approach::{AHEAD, in_path};
 
-/// Ahead of the car along the track, m: where an approach begins.
-const AHEAD: f32 = 30.0;
-/// Lateral distance between the car's and the obstacle's track offsets, m: "in the path".
-const IN_PATH: f32 = 1.8;
+type Error = Box<dyn std::error::Error>;
 
 /// What the approaches came to, over all agents and seeds.
 #[derive(Debug, Default)]
@@ -42,15 +41,6 @@ struct Tally {
     terminated: usize,
     /// The repair's blend in every decision of an approach.
     blends: Vec<f32>,
-}
-
-/// The obstacle agent `i` is approaching, if any: its index and distance ahead.
-fn in_path(world: &World, i: usize) -> Option<(usize, f32)> {
-    let me = world.agents().get(i)?;
-    world.obstacles().iter().enumerate().filter(|(_, o)| o.active).find_map(|(k, o)| {
-        let x = world.track().delta_s(me.frenet.s, o.at.s);
-        ((0.0..AHEAD).contains(&x) && (o.at.d - me.frenet.d).abs() < IN_PATH).then_some((k, x))
-    })
 }
 
 fn main() -> Result<(), Error> {

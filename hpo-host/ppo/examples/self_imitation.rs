@@ -28,29 +28,20 @@ use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::Command;
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata, WeightFile};
-use egodrive_sim::{VecEnv, World};
+use egodrive_sim::VecEnv;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+#[path = "support/approach.rs"]
+mod approach;
+use approach::{AHEAD, in_path};
 
 type Error = Box<dyn std::error::Error>;
 
 /// The binary's allocator (see the dev-dependency's note).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
-/// Ahead of the car along the track, m: where an approach begins (as in `approaches`).
-const AHEAD: f32 = 30.0;
-/// Lateral distance between the car's and the obstacle's track offsets, m: "in the path".
-const IN_PATH: f32 = 1.8;
-
-fn in_path(world: &World, i: usize) -> Option<usize> {
-    let me = world.agents().get(i)?;
-    world.obstacles().iter().enumerate().filter(|(_, o)| o.active).find_map(|(k, o)| {
-        let x = world.track().delta_s(me.frenet.s, o.at.s);
-        ((0.0..AHEAD).contains(&x) && (o.at.d - me.frenet.d).abs() < IN_PATH).then_some(k)
-    })
-}
 
 /// Decisions kept for the fit: network inputs, labels, and whether each came from a pass.
 #[derive(Default)]
@@ -122,7 +113,7 @@ fn collect(
                 }
             }
             if p.obstacle.is_none()
-                && let Some(k) = in_path(world, i)
+                && let Some((k, _)) = in_path(world, i)
             {
                 approaches += 1;
                 p.obstacle = Some(k);
