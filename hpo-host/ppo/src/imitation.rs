@@ -34,11 +34,15 @@ pub struct ImitationConfig {
     pub sight: f32,
     /// The expert's cruise speed, m/s. Default 8.
     pub cruise_speed: f32,
+    /// Tune the expert as the sight-limited yardstick ([`BaselineConfig::sight_limited`]: a
+    /// 5 m gap, braking as hard as its sight needs) rather than the baseline's defaults with
+    /// this sight and speed; the DAgger example's `EXPERT=yardstick`. Default false.
+    pub yardstick: bool,
 }
 
 impl Default for ImitationConfig {
     fn default() -> Self {
-        Self { weight: 1.0, decay: 0.97, sight: 25.0, cruise_speed: 8.0 }
+        Self { weight: 1.0, decay: 0.97, sight: 25.0, cruise_speed: 8.0, yardstick: false }
     }
 }
 
@@ -66,8 +70,11 @@ impl ImitationConfig {
     }
 
     /// The expert's tuning: the baseline with this sight and cruise speed, as the DAgger
-    /// example's default expert (`examples/dagger.rs`).
+    /// example's experts (`examples/dagger.rs`), its defaults or the yardstick's.
     pub fn expert(&self) -> BaselineConfig {
+        if self.yardstick {
+            return BaselineConfig::sight_limited(self.sight, self.cruise_speed);
+        }
         BaselineConfig { sight: self.sight, cruise_speed: self.cruise_speed, ..BaselineConfig::default() }
     }
 }
@@ -188,6 +195,19 @@ mod tests {
         let c = ImitationConfig { weight: 2.0, decay: 0.5, ..ImitationConfig::default() };
         assert_eq!([c.weight_at(0), c.weight_at(1), c.weight_at(3)], [2.0, 1.0, 0.25]);
         assert_eq!(ImitationConfig { decay: 1.0, ..c.clone() }.weight_at(10_000), 2.0);
+    }
+
+    #[test]
+    fn the_yardstick_key_picks_the_sight_limited_tuning() {
+        let c = ImitationConfig { sight: 15.0, cruise_speed: 6.5, ..ImitationConfig::default() };
+        let default = c.expert();
+        assert_eq!((default.sight, default.cruise_speed), (15.0, 6.5));
+        assert_eq!(default.stop_gap, BaselineConfig::default().stop_gap);
+        let yardstick = ImitationConfig { yardstick: true, ..c }.expert();
+        assert_eq!(yardstick, BaselineConfig::sight_limited(15.0, 6.5));
+        assert_ne!(yardstick.stop_gap, default.stop_gap);
+        let toml = "weight = 1.0\ndecay = 1.0\nsight = 15.0\ncruise_speed = 6.5\nyardstick = true\n";
+        assert!(toml::from_str::<ImitationConfig>(toml).unwrap().yardstick);
     }
 
     #[test]

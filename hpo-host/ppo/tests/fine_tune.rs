@@ -7,7 +7,7 @@ use egodrive_ppo::model::seeded_draw;
 use egodrive_ppo::trainer::TrainError;
 mod common;
 
-use egodrive_ppo::{ActorCritic, TrainConfig, train};
+use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};
 use egodrive_shared::WeightFile;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 
@@ -120,4 +120,22 @@ fn the_shipped_fine_tuning_configs_are_valid() {
     with.check().unwrap();
     assert_eq!(TrainConfig { imitation: None, ..with.clone() }, cfg, "imitation.toml is fine_tune.toml and a section");
     assert_eq!(with.imitation.map(|i| (i.weight, i.decay, i.sight, i.cruise_speed)), Some((1.0, 0.97, 25.0, 8.0)));
+
+    // The 84×84 clone's configs: the DAgger example's `NET=84` simulator, and PPO from it.
+    let clone = TrainConfig::from_toml(include_str!("../configs/clone84.toml")).unwrap();
+    clone.check().unwrap();
+    let mut dagger = TrainConfig::preset(Preset::Quick);
+    dagger.network.downsample = 1;
+    dagger.sim.obstacle_supersampling = 2;
+    dagger.sim.max_episode_steps = 2000;
+    assert_eq!((&clone.network, &clone.sim, &clone.limits), (&dagger.network, &dagger.sim, &dagger.limits));
+    let kept = TrainConfig::from_toml(include_str!("../configs/imitation84.toml")).unwrap();
+    kept.check().unwrap();
+    assert_eq!(kept.network, clone.network, "same shape as the clone it starts from");
+    assert_eq!(
+        (kept.ppo.critic_warmup_updates, kept.ppo.initial_log_std, kept.sim.stall_timeout),
+        (10, Some(-4.0), 3.0)
+    );
+    let im = kept.imitation.unwrap();
+    assert_eq!((im.weight, im.decay, im.sight, im.cruise_speed, im.yardstick), (1.0, 1.0, 15.0, 6.5, true));
 }
