@@ -40,7 +40,7 @@ use burn::optim::AdamConfig;
 use burn::prelude::*;
 use egodrive_ppo::config::{Preset, TrainConfig};
 use egodrive_ppo::eval::{evaluate_policy, held_out_seeds};
-use egodrive_ppo::imitation::{Demonstrations, Expert, clone_pass};
+use egodrive_ppo::imitation::{Demonstrations, Expert, ImitationConfig, clone_pass};
 use egodrive_ppo::model::ActorCritic;
 use egodrive_ppo::trainer::network_input;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
@@ -108,10 +108,8 @@ fn config() -> TrainConfig {
 /// tunes it as the sight-limited yardstick ([`BaselineConfig::sight_limited`]: a 5 m gap,
 /// braking as hard as its sight needs), the tuning whose lap rates the README tabulates.
 fn short_sighted(sight: f32, cruise: f32) -> BaselineConfig {
-    if std::env::var("EXPERT").as_deref() != Ok("yardstick") {
-        return BaselineConfig { sight, cruise_speed: cruise, ..BaselineConfig::default() };
-    }
-    BaselineConfig::sight_limited(sight, cruise)
+    let yardstick = std::env::var("EXPERT").as_deref() == Ok("yardstick");
+    ImitationConfig { sight, cruise_speed: cruise, yardstick, ..ImitationConfig::default() }.expert()
 }
 
 fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, Error> {
