@@ -2,7 +2,8 @@
 //!
 //! input/255 → conv 8×8/4 → ReLU → conv 4×4/2 → ReLU → flatten (HWC) → actor FC → ReLU →
 //! FC → ReLU → FC12 (mean) with a state-independent log-std; critic FC → ReLU → FC → ReLU
-//! → FC1 (value) on the same encoder.
+//! → FC1 (value) on the same encoder. A network with ego inputs joins the first
+//! `ego_inputs` of [`EgoState::features`] to the flattened encoder before both heads.
 //!
 //! Speed comes from the input being a segmentation image: a pixel takes one of nine
 //! palette colours, so the first convolution's per-pixel term (3 inputs × C outputs) is a
@@ -15,10 +16,10 @@
 
 use egodrive_shared::dims::{
     ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH,
-    MAX_CONV1_CHANNELS, MAX_CONV1_SIDE, MAX_CONV2_CHANNELS, MAX_FLAT, MAX_HIDDEN,
+    MAX_CONV1_CHANNELS, MAX_CONV1_SIDE, MAX_CONV2_CHANNELS, MAX_EGO_INPUTS, MAX_FLAT, MAX_HIDDEN,
 };
 use egodrive_shared::palette::CLASS_COUNT;
-use egodrive_shared::{Class, NetworkShape, SegmentationImage, TensorKind, WeightFile};
+use egodrive_shared::{Class, EgoState, NetworkShape, SegmentationImage, TensorKind, WeightFile};
 
 /// ML-Agents' clamp of the log standard deviation.
 pub const LOG_STD_RANGE: (f32, f32) = (-20.0, 2.0);
@@ -45,7 +46,8 @@ struct Tensors<'w> {
 pub struct Scratch {
     classes: [u8; IMAGE_HEIGHT * IMAGE_WIDTH],
     conv1: [f32; MAX_CONV1_SIDE * MAX_CONV1_SIDE * MAX_CONV1_CHANNELS],
-    flat: [f32; MAX_FLAT],
+    /// The flattened encoder, then the ego inputs: the heads' first dense input.
+    flat: [f32; MAX_DENSE_INPUT],
     h1: [f32; MAX_HIDDEN],
     h2: [f32; MAX_HIDDEN],
     patch: [f32; CONV2_PATCH],
@@ -61,7 +63,7 @@ impl Scratch {
         Self {
             classes: [0; IMAGE_HEIGHT * IMAGE_WIDTH],
             conv1: [0.0; MAX_CONV1_SIDE * MAX_CONV1_SIDE * MAX_CONV1_CHANNELS],
-            flat: [0.0; MAX_FLAT],
+            flat: [0.0; MAX_DENSE_INPUT],
             h1: [0.0; MAX_HIDDEN],
             h2: [0.0; MAX_HIDDEN],
             patch: [0.0; CONV2_PATCH],
@@ -128,9 +130,9 @@ fn add_lanes(acc: &mut Lanes, term: &Lanes) {
 
 /// Output columns a dense layer accumulates in registers at a time.
 const BLOCK: usize = 32;
-/// Longest input of any dense product: the flattened encoder (conv2's per-position input,
-/// 16 taps × 16 channels, is shorter).
-const MAX_DENSE_INPUT: usize = MAX_FLAT;
+/// Longest input of any dense product: the flattened encoder and the ego inputs (conv2's
+/// per-position input, 16 taps × 16 channels, is shorter).
+const MAX_DENSE_INPUT: usize = MAX_FLAT + MAX_EGO_INPUTS;
 
 /// The non-zero entries of an input vector, gathered once per layer so the column blocks
 /// skip ReLU's zeros without re-testing them.
@@ -257,8 +259,8 @@ impl<'w> Policy<'w> {
         &self.shape
     }
 
-    /// Runs the network on `image`.
-    pub fn forward(&self, image: &SegmentationImage, s: &mut Scratch) -> Forward {
+    /// Runs the network on `image` and, if the shape has ego inputs, on `ego`.
+    pub fn forward(&self, image: &SegmentationImage, ego: &EgoState, s: &mut Scratch) -> Forward {
         let shape = &self.shape;
         let d = (shape.downsample as usize).max(1);
         let side = shape.input_side().min(IMAGE_HEIGHT);
@@ -361,7 +363,11 @@ impl<'w> Policy<'w> {
             }
         }
 
-        let flat = s.flat.get(..shape.flat_len()).unwrap_or(&[]);
+        let ego_len = (shape.ego_inputs as usize).min(MAX_EGO_INPUTS);
+        for (slot, f) in s.flat.iter_mut().skip(shape.flat_len()).zip(ego.features()).take(ego_len) {
+            *slot = f;
+        }
+        let flat = s.flat.get(..shape.flat_len() + ego_len).unwrap_or(&[]);
         let mut out = Forward::default();
         let [a1, a2] = shape.actor_hidden.map(|w| (w as usize).min(MAX_HIDDEN));
         let [k1, k2] = shape.critic_hidden.map(|w| (w as usize).min(MAX_HIDDEN));

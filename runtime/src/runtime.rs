@@ -150,7 +150,7 @@ impl<'w> Runtime<'w> {
             cmd.trajectory = traj;
             return Status::MinimumRisk;
         }
-        let fwd = self.policy.forward(&obs.image, &mut self.scratch);
+        let fwd = self.policy.forward(&obs.image, &obs.ego, &mut self.scratch);
         let noise = match mode {
             Mode::Deterministic => [0.0; ACTION_DIM],
             Mode::Sampled(eps) => eps,

@@ -45,6 +45,41 @@ fn small_fixture_gives_the_golden_hashes() {
     assert_eq!(hashes, GOLDEN_SMALL);
 }
 
+/// The version-1 file of the same weights (committed before ego inputs existed) still gives
+/// its golden hashes, and drives bit for bit as the current file but for the policy id (the
+/// file's CRC, which the version changes).
+#[test]
+fn the_version_1_fixture_drives_as_the_current_one() {
+    let old = egodrive_shared::weights::AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v1.policy"));
+    let new = egodrive_shared::weights::AlignedBytes::from_slice(FIXTURE);
+    let cases = [
+        (None, 10.0, Mode::Deterministic),
+        (None, 10.0, Mode::Sampled(noise())),
+        (Some((9.0, 0.0)), 15.0, Mode::Deterministic),
+    ];
+    let mut old_hashes = [0u64; 3];
+    for (slot, (scene, speed, mode)) in old_hashes.iter_mut().zip(cases) {
+        let (mut a, _) = run(&old, scene, speed, mode);
+        let (mut b, _) = run(&new, scene, speed, mode);
+        *slot = command_hash(&a);
+        assert_ne!(a.header.policy_id, b.header.policy_id);
+        (a.header.policy_id, b.header.policy_id) = (0, 0);
+        assert_eq!(command_hash(&a), command_hash(&b));
+    }
+    assert_eq!(old_hashes, GOLDEN_SMALL_V1);
+}
+
+/// A network that also reads the ego state gives fixed bits too.
+#[test]
+fn a_network_with_ego_inputs_gives_the_golden_hashes() {
+    let weights = random_policy(&NetworkShape { ego_inputs: 4, ..SMALL }, 13);
+    let hashes = [run(&weights, None, 4.0, Mode::Deterministic), run(&weights, None, 10.0, Mode::Deterministic)]
+        .each_ref()
+        .map(|(c, _)| command_hash(c));
+    println!("ego network hashes: {hashes:#018x?}");
+    assert_eq!(hashes, GOLDEN_EGO);
+}
+
 #[test]
 fn paper_network_gives_the_golden_hashes() {
     let weights = random_policy(&NetworkShape::PAPER, 11);
@@ -60,8 +95,12 @@ fn paper_network_gives_the_golden_hashes() {
     assert_eq!((file_crc, hashes), GOLDEN_PAPER);
 }
 
+/// Hashes of the ego-input network's commands at 4 and 10 m/s.
+const GOLDEN_EGO: [u64; 2] = [0x3d71c21e90ace213, 0xc7bb3724c510d6a9];
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else.
-const GOLDEN_SMALL: [u64; 3] = [0x324ec8659fae0408, 0x433bc76a59aacef2, 0x153a6f67b6abaff4];
+const GOLDEN_SMALL: [u64; 3] = [0x559a1d8b415e1551, 0xf3562230add8ed9b, 0x6431b44638c37015];
+/// The same for the version-1 file of the same weights, pinned before version 2.
+const GOLDEN_SMALL_V1: [u64; 3] = [0x324ec8659fae0408, 0x433bc76a59aacef2, 0x153a6f67b6abaff4];
 /// CRC of the generated paper-size weight file, and the hashes of its commands (the second
 /// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xed542af6, [0x77368661e280cf83, 0xbc1061c28d1170a0]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xcb19d903, [0x1e610ac72e8f9af8, 0x1d97c18f2e370b8b]);

@@ -66,11 +66,43 @@ fn a_flipped_bit_is_refused_by_the_crc() {
 #[test]
 fn another_version_is_refused() {
     let mut b = fixture().to_vec();
-    b[8..12].copy_from_slice(&2u32.to_le_bytes());
-    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(2)));
+    b[8..12].copy_from_slice(&3u32.to_le_bytes());
+    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(3)));
     let mut b = fixture().to_vec();
     b[0] = b'X';
     assert_eq!(parse(&b), Err(WeightError::BadMagic));
+}
+
+/// A file written before ego inputs existed (format version 1, committed as it was) still
+/// loads, as the image-only network it is, with the very tensors the version-2 file holds.
+#[test]
+fn a_version_1_file_is_read_as_an_image_only_network() {
+    let old = AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v1.policy"));
+    assert_eq!(u32::from_le_bytes(old[8..12].try_into().unwrap()), 1);
+    let (old_file, new) = (WeightFile::parse(&old).expect("version 1 loads"), fixture());
+    let new_file = WeightFile::parse(&new).unwrap();
+    assert_eq!(u32::from_le_bytes(new[8..12].try_into().unwrap()), egodrive_shared::weights::FORMAT_VERSION);
+    assert_eq!(*old_file.shape(), SMALL);
+    assert_eq!(old_file.shape().ego_inputs, 0);
+    assert_eq!(old_file.header(), new_file.header());
+    for spec in SMALL.tensors() {
+        assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
+    }
+}
+
+#[test]
+fn ego_inputs_add_rows_to_both_heads_first_weights() {
+    let shape = NetworkShape { ego_inputs: 2, ..SMALL };
+    let bytes = random_policy(&shape, 7);
+    let file = WeightFile::parse(&bytes).expect("valid");
+    assert_eq!(file.shape().ego_inputs, 2);
+    assert_eq!(file.tensor(TensorKind::ActorFc1Weight).len(), (SMALL.flat_len() + 2) * 64);
+    assert_eq!(file.tensor(TensorKind::CriticFc1Weight).len(), (SMALL.flat_len() + 2) * 64);
+    assert_ne!(layout_fingerprint(&shape), layout_fingerprint(&SMALL));
+    let (mut header, data) = parts(&bytes);
+    header.network.ego_inputs = 5;
+    let b = assemble(&header, &data).unwrap();
+    assert_eq!(parse(&b), Err(WeightError::Shape(ShapeError::EgoInputs(5))));
 }
 
 #[test]

@@ -38,6 +38,9 @@ pub const CONV2_STRIDE: usize = 2;
 pub const MAX_HIDDEN: usize = 256;
 /// Largest input downsampling factor (84 must be divisible by it).
 pub const MAX_DOWNSAMPLE: usize = 4;
+/// Most ego-state values a network may join to its visual encoding
+/// ([`EgoState::features`](crate::messages::EgoState::features)).
+pub const MAX_EGO_INPUTS: usize = 4;
 
 /// Output side of a valid (unpadded) convolution.
 pub const fn conv_out(input: usize, kernel: usize, stride: usize) -> usize {

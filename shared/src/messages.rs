@@ -5,7 +5,9 @@
 //! the vehicle reference point (rear axle centre on the ground), x forward, y left, z up;
 //! angles are radians counter-clockwise; times are seconds unless a field says `_ns`.
 
-use crate::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_LEN, IMAGE_WIDTH, TRAJECTORY_POINTS};
+use crate::dims::{
+    ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_LEN, IMAGE_WIDTH, MAX_EGO_INPUTS, TRAJECTORY_POINTS,
+};
 use crate::palette::Class;
 
 /// Version of the message layout below; bumped on any layout change.
@@ -55,6 +57,25 @@ pub struct EgoState {
 pub struct SegmentationImage {
     /// Row-major RGB bytes.
     pub pixels: [u8; IMAGE_LEN],
+}
+
+impl EgoState {
+    /// Scales of [`EgoState::features`]: speed m/s, acceleration m/s², yaw rate rad/s and
+    /// steering rad each divided by about its range, so every feature is of order 1 like the
+    /// image's values in [0, 1].
+    pub const FEATURE_SCALE: [f32; MAX_EGO_INPUTS] = [10.0, 3.0, 0.5, 0.5];
+
+    /// The ego inputs a network may join to its encoding, in this fixed order: speed,
+    /// acceleration, yaw rate, steering, each over its [`EgoState::FEATURE_SCALE`] and
+    /// clamped to ±4 (so a sensor fault cannot swamp the encoding); non-finite values read 0.
+    pub fn features(&self) -> [f32; MAX_EGO_INPUTS] {
+        let raw = [self.speed, self.accel, self.yaw_rate, self.steering];
+        let mut out = [0.0; MAX_EGO_INPUTS];
+        for ((o, r), s) in out.iter_mut().zip(raw).zip(Self::FEATURE_SCALE) {
+            *o = if r.is_finite() { (r / s).clamp(-4.0, 4.0) } else { 0.0 };
+        }
+        out
+    }
 }
 
 impl SegmentationImage {

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dims::{
     ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH,
-    MAX_CONV1_CHANNELS, MAX_CONV2_CHANNELS, MAX_DOWNSAMPLE, MAX_HIDDEN, conv_out,
+    MAX_CONV1_CHANNELS, MAX_CONV2_CHANNELS, MAX_DOWNSAMPLE, MAX_EGO_INPUTS, MAX_HIDDEN, conv_out,
 };
 
 /// Hidden activation of every layer but the heads' outputs.
@@ -31,6 +31,12 @@ pub struct NetworkShape {
     pub actor_hidden: [u16; 2],
     /// Widths of the critic's two hidden layers.
     pub critic_hidden: [u16; 2],
+    /// Ego-state values joined to the flattened encoding before both heads' first dense
+    /// layer, as ML-Agents joins vector observations: the first `ego_inputs` of
+    /// [`EgoState::features`](crate::messages::EgoState::features). 0 (the default, and the
+    /// paper's network) sees the image only.
+    #[serde(default)]
+    pub ego_inputs: u8,
 }
 
 /// Why a [`NetworkShape`] is not one the runtime can run.
@@ -47,6 +53,8 @@ pub enum ShapeError {
     },
     /// The convolutions leave no output at this input size.
     EmptyEncoder,
+    /// More ego inputs than [`MAX_EGO_INPUTS`].
+    EgoInputs(u8),
 }
 
 impl NetworkShape {
@@ -57,6 +65,7 @@ impl NetworkShape {
         conv2_channels: 32,
         actor_hidden: [256, 256],
         critic_hidden: [256, 256],
+        ego_inputs: 0,
     };
 
     /// Checks the shape against the topology and the runtime's maxima.
@@ -81,6 +90,9 @@ impl NetworkShape {
         if self.conv2_side() == 0 {
             return Err(ShapeError::EmptyEncoder);
         }
+        if self.ego_inputs as usize > MAX_EGO_INPUTS {
+            return Err(ShapeError::EgoInputs(self.ego_inputs));
+        }
         Ok(())
     }
 
@@ -104,10 +116,16 @@ impl NetworkShape {
         self.conv2_side() * self.conv2_side() * self.conv2_channels as usize
     }
 
-    /// The tensor table: every parameter tensor, in file order, with its shape.
+    /// Length of the heads' first dense input: the flattened encoding, then the ego inputs.
+    pub const fn dense_input_len(&self) -> usize {
+        self.flat_len() + self.ego_inputs as usize
+    }
+
+    /// The tensor table: every parameter tensor, in file order, with its shape. The heads'
+    /// first weights have one row per flattened value, then one per ego input.
     pub fn tensors(&self) -> [TensorSpec; TENSOR_COUNT] {
         let (c1, c2) = (self.conv1_channels as u32, self.conv2_channels as u32);
-        let flat = self.flat_len() as u32;
+        let flat = self.dense_input_len() as u32;
         let [a1, a2] = self.actor_hidden.map(u32::from);
         let [k1, k2] = self.critic_hidden.map(u32::from);
         let (ck1, ck2, ic, act) = (CONV1_KERNEL as u32, CONV2_KERNEL as u32, IMAGE_CHANNELS as u32, ACTION_DIM as u32);

@@ -28,7 +28,8 @@
 //! sub-sampling and 2,000-decision episodes; the cage has the training limits. Overrides:
 //! `STOP_MARGIN=m` (the cage's stop margin), `NOISE_RATE=r` (the camera's perception noise),
 //! `OVERSAMPLE=k` (every lane-change decision k times per epoch), `NET=paper|84` (network),
-//! `EXPERT=yardstick` (the expert's tuning, see `short_sighted`), `CRUISE=v` (diag's expert).
+//! `EXPERT=yardstick` (the expert's tuning, see `short_sighted`), `CRUISE=v` (diag's expert),
+//! `EGO=n` (the network also takes the first n ego inputs: 1 is the car's speed).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
@@ -42,7 +43,7 @@ use egodrive_ppo::config::{Preset, TrainConfig};
 use egodrive_ppo::eval::{evaluate_policy, held_out_seeds};
 use egodrive_ppo::imitation::{Demonstrations, Expert, ImitationConfig, clone_pass};
 use egodrive_ppo::model::ActorCritic;
-use egodrive_ppo::trainer::network_input;
+use egodrive_ppo::trainer::{ego_input, network_input};
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::network::NetworkShape;
@@ -92,6 +93,9 @@ fn config() -> TrainConfig {
         Ok("84") => cfg.network.downsample = 1,
         _ => {}
     }
+    if let Some(e) = std::env::var("EGO").ok().and_then(|s| s.parse().ok()) {
+        cfg.network.ego_inputs = e;
+    }
     cfg.sim.obstacle_supersampling = 2;
     cfg.sim.max_episode_steps = 2000;
     if let Some(m) = std::env::var("STOP_MARGIN").ok().and_then(|s| s.parse().ok()) {
@@ -121,6 +125,7 @@ fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, 
 #[derive(Default)]
 struct Dataset {
     images: Vec<u8>,
+    ego: Vec<f32>,
     labels: Vec<f32>,
     manoeuvres: Vec<Manoeuvre>,
 }
@@ -200,7 +205,7 @@ fn main() -> Result<(), Error> {
         let mut order: Vec<usize> = (0..total)
             .flat_map(|j| std::iter::repeat_n(j, if data.manoeuvres[j] == Manoeuvre::Keeping { 1 } else { repeat }))
             .collect();
-        let demos = Demonstrations { images: &data.images, labels: &data.labels, side };
+        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, side };
         for e in 0..passes {
             order.shuffle(&mut rng);
             let (fitted, mse) = clone_pass(model, &mut optim, &demos, &order, lr, &device);
@@ -270,6 +275,7 @@ fn collect(
             if !standing || rng.random_bool(0.05) {
                 data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
                 data.images.extend(network_input(&obs, d));
+                data.ego.extend(ego_input(&obs, cfg.network.ego_inputs as usize));
                 data.labels.extend(label);
                 collected += 1;
             }
@@ -291,6 +297,7 @@ fn collect(
 /// decisions of each manoeuvre in `data`; with no model, of a zero prediction.
 fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> Result<[f64; 3], Error> {
     let (valid, dev, px) = (model.map(|m| m.valid()), Device::flex(), 3 * side * side);
+    let e = model.map_or(0, ActorCritic::ego_inputs);
     let mut out = [0.0; 3];
     for (slot, m) in [Manoeuvre::Keeping, Manoeuvre::Beginning, Manoeuvre::Changing].into_iter().enumerate() {
         let all: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == m).collect();
@@ -301,8 +308,11 @@ fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> R
                 .iter()
                 .flat_map(|&j| data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0))
                 .collect();
+            let ego: Vec<f32> = chunk.iter().flat_map(|&j| data.ego[j * e..(j + 1) * e].iter().copied()).collect();
             let mean = match &valid {
-                Some(v) => v.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?,
+                Some(v) => {
+                    v.forward_pixels(&pix, &ego, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?
+                }
                 None => vec![0.0; chunk.len() * ACTION_DIM],
             };
             for (r, &j) in chunk.iter().enumerate() {
@@ -321,13 +331,15 @@ fn lateral_errors(model: Option<&ActorCritic>, data: &Dataset, side: usize) -> R
 /// begin a lane change: how often the fit points the right way, and how far it goes (share of the label).
 fn show_beginnings(model: &ActorCritic, data: &Dataset, side: usize, what: &str) -> Result<(), Error> {
     let (valid, dev, px) = (model.valid(), Device::flex(), 3 * side * side);
+    let e = model.ego_inputs();
     let idx: Vec<usize> = (0..data.manoeuvres.len()).filter(|&j| data.manoeuvres[j] == Manoeuvre::Beginning).collect();
     let (mut right_way, mut share, mut left) = (0usize, 0.0f64, 0usize);
     let mut hist = [0usize; 6];
     for chunk in idx.chunks(256) {
         let pix: Vec<f32> =
             chunk.iter().flat_map(|&j| data.images[j * px..(j + 1) * px].iter().map(|v| *v as f32 / 255.0)).collect();
-        let mean = valid.forward_pixels(&pix, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?;
+        let ego: Vec<f32> = chunk.iter().flat_map(|&j| data.ego[j * e..(j + 1) * e].iter().copied()).collect();
+        let mean = valid.forward_pixels(&pix, &ego, chunk.len(), side, &dev).mean.into_data().try_to_vec::<f32>()?;
         for (r, &j) in chunk.iter().enumerate() {
             let label = data.labels[j * ACTION_DIM + ACTION_DIM - 2];
             let fit = mean[r * ACTION_DIM + ACTION_DIM - 2];

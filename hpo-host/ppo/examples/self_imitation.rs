@@ -23,7 +23,7 @@ use egodrive_ppo::config::TrainConfig;
 use egodrive_ppo::exploration::ExplorationNoise;
 use egodrive_ppo::imitation::{Demonstrations, action_of, clone_pass};
 use egodrive_ppo::model::ActorCritic;
-use egodrive_ppo::trainer::network_input;
+use egodrive_ppo::trainer::{ego_input, network_input};
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::Command;
 use egodrive_shared::dims::ACTION_DIM;
@@ -47,6 +47,7 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[derive(Default)]
 struct Dataset {
     images: Vec<u8>,
+    ego: Vec<f32>,
     labels: Vec<f32>,
     passing: Vec<bool>,
 }
@@ -56,6 +57,7 @@ struct Dataset {
 struct Pending {
     obstacle: Option<usize>,
     images: Vec<u8>,
+    ego: Vec<f32>,
     labels: Vec<f32>,
 }
 
@@ -103,6 +105,7 @@ fn collect(
                     Some(x) if x < 0.0 => {
                         passes += 1;
                         data.images.append(&mut p.images);
+                        data.ego.append(&mut p.ego);
                         data.passing.extend(std::iter::repeat_n(true, p.labels.len() / ACTION_DIM));
                         data.labels.append(&mut p.labels);
                         p.obstacle = None;
@@ -120,11 +123,14 @@ fn collect(
             }
             let label = action_of(&commands[i].trajectory, &cfg.sim.trajectory);
             let image = network_input(&obs, d);
+            let ego = ego_input(&obs, cfg.network.ego_inputs as usize);
             if p.obstacle.is_some() {
                 p.images.extend(image);
+                p.ego.extend(ego);
                 p.labels.extend(label);
             } else if me.vehicle.speed >= 0.3 && rng.random_bool(keep) {
                 data.images.extend(image);
+                data.ego.extend(ego);
                 data.labels.extend(label);
                 data.passing.push(false);
             }
@@ -175,7 +181,7 @@ fn main() -> Result<(), Error> {
         let mut order: Vec<usize> =
             (0..total).flat_map(|j| std::iter::repeat_n(j, if data.passing[j] { repeat } else { 1 })).collect();
         let t1 = std::time::Instant::now();
-        let demos = Demonstrations { images: &data.images, labels: &data.labels, side };
+        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, side };
         for e in 0..passes {
             order.shuffle(&mut rng);
             let (fitted, mse) = clone_pass(model, &mut optim, &demos, &order, 3e-4, &device);

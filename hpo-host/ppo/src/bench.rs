@@ -69,6 +69,8 @@ pub fn update_throughput(
         let mut draw = || -> f32 { rng.random_range(-1.0..1.0) };
         let (action, log_prob) = (std::array::from_fn(|_| draw()), std::array::from_fn(|_| draw()));
         minibatch.push(&input, &action, &log_prob, draw(), draw(), draw());
+        let ego: Vec<f32> = (0..shape.ego_inputs).map(|_| draw()).collect();
+        minibatch.push_ego(&ego);
     }
     let settings = StepSettings {
         learning_rate: 3e-4,

@@ -10,6 +10,9 @@ use crate::gae::{SegmentEnd, gae};
 pub struct Step {
     /// Network input: downsampled RGB bytes, CHW.
     pub input: Vec<u8>,
+    /// The network's ego inputs ([`ego_input`](crate::trainer::ego_input)); empty for a
+    /// network without.
+    pub ego: Vec<f32>,
     /// Raw action taken (before the safety cage's clamp).
     pub action: [f32; ACTION_DIM],
     /// Per-dimension log-probability when acting.
@@ -115,6 +118,7 @@ mod tests {
     fn step(reward: f32, value: f32) -> Step {
         Step {
             input: vec![],
+            ego: vec![],
             action: [0.0; ACTION_DIM],
             log_prob: [0.0; ACTION_DIM],
             value,

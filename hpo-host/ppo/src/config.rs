@@ -1,6 +1,8 @@
 //! [`TrainConfig`]: every hyperparameter, the network shape, the simulator and the safety
 //! limits, from TOML (unknown keys refused, missing keys defaulted), with presets.
 
+use egodrive_shared::dims::MAX_EGO_INPUTS;
+use egodrive_shared::network::ShapeError;
 use egodrive_shared::{NetworkShape, SafetyLimits};
 use egodrive_sim::SimConfig;
 use serde::{Deserialize, Serialize};
@@ -338,8 +340,15 @@ impl TrainConfig {
         if let Some(Err((key, reason))) = self.imitation.as_ref().map(|i| i.check()) {
             return bad(key, reason);
         }
-        if let Err(e) = self.network.validate() {
-            return Err(ConfigError { key: "network", reason: format!("{e:?}") });
+        match self.network.validate() {
+            Err(ShapeError::EgoInputs(n)) => {
+                let reason = format!(
+                    "at most {MAX_EGO_INPUTS} (speed, acceleration, yaw rate, steering, in that order); got {n}"
+                );
+                return Err(ConfigError { key: "network.ego_inputs", reason });
+            }
+            Err(e) => return Err(ConfigError { key: "network", reason: format!("{e:?}") }),
+            Ok(()) => {}
         }
         if let Err(e) = self.sim.validate() {
             return Err(ConfigError { key: "sim", reason: e.to_string() });

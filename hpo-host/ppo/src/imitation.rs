@@ -134,6 +134,9 @@ pub fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
 pub struct Demonstrations<'a> {
     /// The decisions' network inputs, one after another.
     pub images: &'a [u8],
+    /// The decisions' ego inputs, the network's `ego_inputs` each ([`ego_input`](
+    /// crate::trainer::ego_input)); empty for a network without.
+    pub ego: &'a [f32],
     /// The decisions' labels, [`ACTION_DIM`] each.
     pub labels: &'a [f32],
     /// Side of the network input, pixels.
@@ -143,7 +146,8 @@ pub struct Demonstrations<'a> {
 /// One pass of behaviour cloning: the decisions of `order` (indices into `demos`, repeats
 /// allowed) in minibatches of 256 (a last one under 128 is dropped), each one Adam step on the
 /// mean squared error between the policy's mean and the labels. Returns the model and the
-/// pass's mean loss. Used by the imitation examples (`dagger`, `self_imitation`).
+/// pass's mean loss (NaN, and the model untouched, when the images or ego inputs do not
+/// match the labels and the network). Used by the imitation examples (`dagger`, `self_imitation`).
 pub fn clone_pass(
     mut model: ActorCritic,
     optim: &mut ModuleOptimizer,
@@ -153,26 +157,41 @@ pub fn clone_pass(
     device: &Device,
 ) -> (ActorCritic, f32) {
     let px = 3 * demos.side * demos.side;
+    let e = model.ego_inputs();
+    let decisions = demos.labels.len() / ACTION_DIM;
+    if demos.images.len() != decisions * px || demos.ego.len() != decisions * e {
+        // Nothing would line up with its label: no step, and a loss that no one can miss.
+        log::error!(
+            "clone_pass: {decisions} labels, {} image and {} ego values (the network takes {px} and {e} each)",
+            demos.images.len(),
+            demos.ego.len()
+        );
+        return (model, f32::NAN);
+    }
     let (mut sum, mut count) = (0.0, 0);
     for chunk in order.chunks(256).filter(|c| c.len() >= 128) {
         let b = chunk.len();
         let mut pix = Vec::with_capacity(b * px);
         let mut lab = Vec::with_capacity(b * ACTION_DIM);
+        let mut ego = Vec::with_capacity(b * e);
         for &j in chunk {
-            let (Some(image), Some(label)) =
-                (demos.images.get(j * px..(j + 1) * px), demos.labels.get(j * ACTION_DIM..(j + 1) * ACTION_DIM))
-            else {
+            let (Some(image), Some(label), Some(ego_j)) = (
+                demos.images.get(j * px..(j + 1) * px),
+                demos.labels.get(j * ACTION_DIM..(j + 1) * ACTION_DIM),
+                demos.ego.get(j * e..(j + 1) * e),
+            ) else {
                 continue;
             };
             pix.extend(image.iter().map(|v| *v as f32 / 255.0));
             lab.extend_from_slice(label);
+            ego.extend_from_slice(ego_j);
         }
         let b = lab.len() / ACTION_DIM;
         if b == 0 {
             continue;
         }
         let target = Tensor::<2>::from_data(TensorData::new(lab, [b, ACTION_DIM]), device);
-        let out = model.forward_pixels(&pix, b, demos.side, device);
+        let out = model.forward_pixels(&pix, &ego, b, demos.side, device);
         // The value and log-std outputs join the loss with weight 0: an output that the backward
         // pass never reaches stays registered in burn's autodiff graph, and the graph's
         // bookkeeping then grew until it took 89 % of the CPU in a 100-pass fit.

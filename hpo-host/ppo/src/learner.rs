@@ -38,17 +38,21 @@ pub struct Minibatch {
     old_values: Vec<f32>,
     /// The expert's actions, `[len, 12]`, when every sample has one (imitation).
     expert_actions: Vec<f32>,
+    /// Ego inputs, `[len, ego_inputs]`, for a network that takes them.
+    ego: Vec<f32>,
 }
 
-/// A minibatch whose images do not match the learner's network input.
+/// A minibatch whose images or ego inputs do not match the learner's network input.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("a minibatch of {samples} samples holds {values} image values; the network takes {per_sample} per sample")]
+#[error("a minibatch of {samples} samples holds {values} {input} values; the network takes {per_sample} per sample")]
 pub struct ShapeError {
     /// Samples in the minibatch.
     pub samples: usize,
-    /// Image values it holds.
+    /// Which input: `image` or `ego`.
+    pub input: &'static str,
+    /// Values of that input it holds.
     pub values: usize,
-    /// Image values per sample the network takes (3 × side²).
+    /// Values per sample the network takes (3 × side² image values; `ego_inputs`).
     pub per_sample: usize,
 }
 
@@ -63,6 +67,7 @@ impl Minibatch {
             returns: Vec::with_capacity(samples),
             old_values: Vec::with_capacity(samples),
             expert_actions: Vec::new(),
+            ego: Vec::new(),
         }
     }
 
@@ -92,6 +97,12 @@ impl Minibatch {
         self.expert_actions.extend(action);
     }
 
+    /// Appends the ego inputs of the sample pushed last (the first `ego_inputs` values of
+    /// `EgoState::features`), for a network that takes them.
+    pub fn push_ego(&mut self, ego: &[f32]) {
+        self.ego.extend_from_slice(ego);
+    }
+
     /// Samples in the minibatch.
     pub fn len(&self) -> usize {
         self.advantages.len()
@@ -103,7 +114,13 @@ impl Minibatch {
     }
 
     /// The images of samples `rows` (scaled to [0, 1]) and their targets as tensors.
-    fn shard(&self, rows: Range<usize>, side: usize, device: &Device) -> (Tensor<4>, Targets, Option<Tensor<2>>) {
+    #[allow(clippy::type_complexity)]
+    fn shard(
+        &self,
+        rows: Range<usize>,
+        side: usize,
+        device: &Device,
+    ) -> (Tensor<4>, Option<Tensor<2>>, Targets, Option<Tensor<2>>) {
         let b = rows.len();
         let px = 3 * side * side;
         let pixels: Vec<f32> = self.images[rows.start * px..rows.end * px].iter().map(|v| *v as f32 / 255.0).collect();
@@ -122,7 +139,9 @@ impl Minibatch {
         let expert = (self.expert_actions.len() == self.len() * ACTION_DIM).then(|| {
             Tensor::from_data(TensorData::new(slice(&self.expert_actions, ACTION_DIM), [b, ACTION_DIM]), device)
         });
-        (images, t, expert)
+        let width = self.ego.len() / self.len().max(1);
+        let ego = crate::model::ego_tensor(&slice(&self.ego, width), b, device);
+        (images, ego, t, expert)
     }
 }
 
@@ -202,7 +221,11 @@ impl Learner {
         let n = batch.len();
         let per_sample = 3 * self.side * self.side;
         if batch.images.len() != n * per_sample {
-            return Err(ShapeError { samples: n, values: batch.images.len(), per_sample });
+            return Err(ShapeError { samples: n, input: "image", values: batch.images.len(), per_sample });
+        }
+        let ego_inputs = self.model.ego_inputs();
+        if batch.ego.len() != n * ego_inputs {
+            return Err(ShapeError { samples: n, input: "ego", values: batch.ego.len(), per_sample: ego_inputs });
         }
         if n == 0 {
             return Ok((GradientsParams::new(), StepLoss::default()));
@@ -213,8 +236,8 @@ impl Learner {
             let weight = rows.len() as f32 / n as f32;
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
-            let (images, t, expert) = batch.shard(rows, side, device);
-            let out = model.forward(images);
+            let (images, ego, t, expert) = batch.shard(rows, side, device);
+            let out = model.forward(images, ego);
             let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
             let mut loss =

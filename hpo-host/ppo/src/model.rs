@@ -40,6 +40,8 @@ pub struct ActorCritic {
     critic1: Linear,
     critic2: Linear,
     value: Linear,
+    /// Ego inputs joined to the flattened encoding ([`NetworkShape::ego_inputs`]).
+    ego_inputs: usize,
 }
 
 /// Outputs of one batched forward pass.
@@ -95,7 +97,7 @@ impl ActorCritic {
         let (c1, c2) = (shape.conv1_channels as usize, shape.conv2_channels as usize);
         let [a1, a2] = shape.actor_hidden.map(usize::from);
         let [k1, k2] = shape.critic_hidden.map(usize::from);
-        let flat = shape.flat_len();
+        let flat = shape.dense_input_len();
         Self {
             conv1: Conv2dConfig::new([IMAGE_CHANNELS, c1], [CONV1_KERNEL; 2])
                 .with_stride([CONV1_STRIDE; 2])
@@ -113,10 +115,18 @@ impl ActorCritic {
             critic1: LinearConfig::new(flat, k1).init(device),
             critic2: LinearConfig::new(k1, k2).init(device),
             value: LinearConfig::new(k2, 1).init(device),
+            ego_inputs: shape.ego_inputs as usize,
         }
     }
 
-    /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled).
+    /// Ego inputs the network takes per sample after its image ([`NetworkShape::ego_inputs`]).
+    pub fn ego_inputs(&self) -> usize {
+        self.ego_inputs
+    }
+
+    /// `images`: `[batch, 3, side, side]` in [0, 1] (already downsampled); `ego`: `[batch,
+    /// ego_inputs]`, the first values of `EgoState::features`, for a network with ego inputs
+    /// (`None` for one without: the paper's).
     ///
     /// On burn's flex CPU backend each convolution is an operation of our own with its own
     /// backward pass ([`crate::first_conv`], [`crate::row_conv`]): per image, patches built
@@ -130,14 +140,14 @@ impl ActorCritic {
     /// from 107 to 77 ms on one core (2026-12-18, README).
     /// [`ActorCritic::forward_reference`] keeps burn's `Conv2d` as the test oracle, for values
     /// and gradients (`tests/parity.rs`).
-    pub fn forward(&self, images: Tensor<4>) -> ActorCriticOutput {
+    pub fn forward(&self, images: Tensor<4>, ego: Option<Tensor<2>>) -> ActorCriticOutput {
         let [b, _, side, _] = images.dims();
         let out = (side - CONV1_KERNEL) / CONV1_STRIDE + 1;
         let (rows, pitch) = self.conv1_rows(images);
         let x = self.conv2_rows(rows, b, out, pitch);
         let [b, h, w, c] = x.dims();
         // NHWC already: flattening gives the runtime's HWC order.
-        self.heads(x.reshape([b, h * w * c]))
+        self.heads(x.reshape([b, h * w * c]), ego)
     }
 
     /// The first convolution and its ReLU as rows of channels, `[batch·out·pitch, c1]` in
@@ -162,25 +172,39 @@ impl ActorCritic {
         (dense_conv(bias, cols, w1.transpose()), out)
     }
 
-    /// [`ActorCritic::forward`] on `batch` CHW images of `side`² pixels in [0, 1] held on the
-    /// host.
-    pub fn forward_pixels(&self, pixels: &[f32], batch: usize, side: usize, device: &Device) -> ActorCriticOutput {
+    /// [`ActorCritic::forward`] on `batch` CHW images of `side`² pixels in [0, 1] and their
+    /// ego inputs (`ego.len() / batch` each; empty for a network without) held on the host.
+    pub fn forward_pixels(
+        &self,
+        pixels: &[f32],
+        ego: &[f32],
+        batch: usize,
+        side: usize,
+        device: &Device,
+    ) -> ActorCriticOutput {
         let n = (batch * IMAGE_CHANNELS * side * side).min(pixels.len());
         let images = TensorData::new(pixels[..n].to_vec(), [batch, IMAGE_CHANNELS, side, side]);
-        self.forward(Tensor::from_data(images, device))
+        let ego = ego_tensor(ego, batch, device);
+        self.forward(Tensor::from_data(images, device), ego)
     }
 
     /// The same network through burn's own `Conv2d` (the oracle of [`ActorCritic::forward`]).
-    pub fn forward_reference(&self, images: Tensor<4>) -> ActorCriticOutput {
+    pub fn forward_reference(&self, images: Tensor<4>, ego: Option<Tensor<2>>) -> ActorCriticOutput {
         let x = relu(self.conv1.forward(images));
         let x = relu(self.conv2.forward(x));
         let [b, c, h, w] = x.dims();
         // Flatten in HWC order, the runtime's layout.
-        self.heads(x.permute([0, 2, 3, 1]).reshape([b, h * w * c]))
+        self.heads(x.permute([0, 2, 3, 1]).reshape([b, h * w * c]), ego)
     }
 
-    fn heads(&self, flat: Tensor<2>) -> ActorCriticOutput {
+    /// Both heads on the flattened encoding, joined by the ego inputs (ML-Agents' order:
+    /// the visual encoding, then the vector observation).
+    fn heads(&self, flat: Tensor<2>, ego: Option<Tensor<2>>) -> ActorCriticOutput {
         let b = flat.dims()[0];
+        let flat = match ego {
+            Some(ego) => Tensor::cat(vec![flat, ego], 1),
+            None => flat,
+        };
         let a = relu(self.actor1.forward(flat.clone()));
         let a = relu(self.actor2.forward(a));
         let mean = self.mean.forward(a);
@@ -228,7 +252,7 @@ impl ActorCritic {
         let (c1, c2) = (shape.conv1_channels as usize, shape.conv2_channels as usize);
         let [a1, a2] = shape.actor_hidden.map(usize::from);
         let [k1, k2] = shape.critic_hidden.map(usize::from);
-        let flat = shape.flat_len();
+        let flat = shape.dense_input_len();
         use TensorKind::*;
         m.conv1.weight = conv(Conv1Weight, CONV1_KERNEL, IMAGE_CHANNELS, c1);
         m.conv1.bias = Some(vector(Conv1Bias));
@@ -287,6 +311,12 @@ impl ActorCritic {
             tensors.iter().find(|(t, _)| *t == k).map_or(&[][..], |(_, v)| v)
         })
     }
+}
+
+/// `[batch, ego.len() / batch]` from host values, or `None` when there are none.
+pub fn ego_tensor(ego: &[f32], batch: usize, device: &Device) -> Option<Tensor<2>> {
+    let width = ego.len() / batch.max(1);
+    (width > 0).then(|| Tensor::from_data(TensorData::new(ego[..batch * width].to_vec(), [batch, width]), device))
 }
 
 /// ReLU(patches × weight + bias): a convolution once its input is laid out as patches.

@@ -171,6 +171,12 @@ pub fn network_input(obs: &Observation, downsample: usize) -> Vec<u8> {
     out
 }
 
+/// The network's ego inputs for `obs`: the first `ego_inputs` of `EgoState::features`, as
+/// the runtime joins them (none for the paper's image-only network).
+pub fn ego_input(obs: &Observation, ego_inputs: usize) -> Vec<f32> {
+    obs.ego.features().into_iter().take(ego_inputs).collect()
+}
+
 /// The imitation term's weight at `update`: 0 without imitation and during the critic
 /// warm-up, whose updates train the critic alone; the decay counts from the first update
 /// after it.
@@ -301,7 +307,11 @@ pub fn train_with(
             c.policy.value
         };
         while buffer.len() < buffer_size {
-            let inputs: Vec<Vec<u8>> = rollout.observations().iter().map(|obs| network_input(obs, d)).collect();
+            let inputs: Vec<(Vec<u8>, Vec<f32>)> = rollout
+                .observations()
+                .iter()
+                .map(|obs| (network_input(obs, d), ego_input(obs, cfg.network.ego_inputs as usize)))
+                .collect();
             // Labelled on the state the observations show, before the step.
             let labels: Vec<Option<[f32; ACTION_DIM]>> = match (&mut expert, rollout.world()) {
                 (Some(e), Some(world)) => (0..n).map(|i| Some(e.label(world, i))).collect(),
@@ -310,7 +320,8 @@ pub fn train_with(
             let (cmds, steps) = rollout.act_and_step(&mut rt, noise.next(&mut rng))?;
             let (cmds, steps) = (cmds.to_vec(), steps.to_vec());
             env_steps += n as u64;
-            for (i, (((st, input), cmd), expert_action)) in steps.iter().zip(inputs).zip(&cmds).zip(labels).enumerate()
+            for (i, (((st, (input, ego)), cmd), expert_action)) in
+                steps.iter().zip(inputs).zip(&cmds).zip(labels).enumerate()
             {
                 decisions += 1;
                 if cmd.safety.flags.is_intervention() {
@@ -341,6 +352,7 @@ pub fn train_with(
                 let c = &cmd.policy;
                 let step = Step {
                     input,
+                    ego,
                     action: c.raw_action,
                     log_prob: c.log_prob,
                     value: c.value,
@@ -373,6 +385,7 @@ pub fn train_with(
                 for e in chunk.iter().filter_map(|&k| buffer.get(k)) {
                     let st = &e.step;
                     minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
+                    minibatch.push_ego(&st.ego);
                     if let Some(a) = &st.expert_action {
                         minibatch.push_expert_action(a);
                     }

@@ -24,7 +24,7 @@ fn model_of(bytes: &[u8], device: &Device) -> ActorCritic {
 fn max_output_difference(a: &ActorCritic, b: &ActorCritic, side: usize, device: &Device) -> f32 {
     let x =
         seeded_draw(device, 11, || Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), device));
-    let (oa, ob) = (a.forward(x.clone()), b.forward(x));
+    let (oa, ob) = (a.forward(x.clone(), None), b.forward(x, None));
     largest_difference(oa.mean, ob.mean)
         .max(largest_difference(oa.log_std, ob.log_std))
         .max(largest_difference(oa.value, ob.value))
@@ -73,7 +73,7 @@ fn critic_warmup_updates_leave_the_init_policys_actor_acting_as_it_came() {
     let side = cfg.network.input_side();
     let x =
         seeded_draw(&device, 13, || Tensor::<4>::random([4, 3, side, side], Distribution::Uniform(0.0, 1.0), &device));
-    let (a, b) = (start.forward(x.clone()), warmed.forward(x));
+    let (a, b) = (start.forward(x.clone(), None), warmed.forward(x, None));
     assert_eq!(largest_difference(a.mean, b.mean), 0.0);
     assert_eq!(largest_difference(a.log_std, b.log_std), 0.0);
     let moved = largest_difference(a.value, b.value);

@@ -66,7 +66,7 @@ fn distance(l: &Learner, side: usize, b: usize, expert: &[f32]) -> f32 {
     let pixels: Vec<f32> = noise(b * px, 0.3).iter().map(|v| ((v.abs() * 255.0) as u8) as f32 / 255.0).collect();
     let device = Device::flex();
     let x = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, side, side]), &device);
-    let mean = l.model().valid().forward(x).mean;
+    let mean = l.model().valid().forward(x, None).mean;
     let e = Tensor::<2>::from_data(TensorData::new(expert.to_vec(), [b, ACTION_DIM]), &device);
     (mean - e).square().mean().into_scalar::<f32>()
 }
@@ -108,7 +108,7 @@ fn a_cloning_pass_fits_the_mean_to_the_labels_and_leaves_log_std_alone() {
     let b = 160;
     let images: Vec<u8> = noise(b * 3 * side * side, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
     let labels: Vec<f32> = noise(b * 12, 7.0).iter().map(|v| 0.6 * v).collect();
-    let demos = Demonstrations { images: &images, labels: &labels, side };
+    let demos = Demonstrations { images: &images, ego: &[], labels: &labels, side };
     let start = ActorCritic::init(&shape, 3, &device);
     let learner = |m: &ActorCritic| Learner::new(m.clone(), 1e-8, 1, side, &device);
     let before = distance(&learner(&start), side, b, &labels);

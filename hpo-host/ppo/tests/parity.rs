@@ -5,12 +5,14 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_ppo::ActorCritic;
 use egodrive_runtime::{Policy, Scratch};
-use egodrive_shared::{CameraModel, NetworkShape, WeightFile};
+use egodrive_shared::{CameraModel, EgoState, NetworkShape, WeightFile};
 
 #[test]
 fn burn_and_runtime_agree() {
     let device = Device::flex();
-    for shape in [NetworkShape::PAPER, support::SMALL] {
+    let with_ego = NetworkShape { ego_inputs: 4, ..support::SMALL };
+    let ego = EgoState { speed: 7.3, accel: -0.8, yaw_rate: 0.05, steering: 0.02, timestamp_ns: 0 };
+    for shape in [NetworkShape::PAPER, support::SMALL, with_ego] {
         let w = support::random_policy(&shape, 3);
         let file = WeightFile::parse(&w).unwrap();
         let policy = Policy::new(&file);
@@ -20,7 +22,7 @@ fn burn_and_runtime_agree() {
         for obstacle in [None, Some((12.0, 0.5))] {
             let img = support::road_scene(&CameraModel::default(), obstacle);
             let mut s = Scratch::new();
-            let fwd = policy.forward(&img, &mut s);
+            let fwd = policy.forward(&img, &ego, &mut s);
             let mut chw = vec![0f32; 3 * side * side];
             for r in 0..side {
                 for c in 0..side {
@@ -31,7 +33,8 @@ fn burn_and_runtime_agree() {
                 }
             }
             let x = Tensor::<4>::from_data(TensorData::new(chw, [1, 3, side, side]), &device);
-            let out = model.forward(x);
+            let e = ego.features()[..shape.ego_inputs as usize].to_vec();
+            let out = model.forward(x, egodrive_ppo::model::ego_tensor(&e, 1, &device));
             let mean: Vec<f32> = out.mean.into_data().try_to_vec::<f32>().unwrap();
             let value: Vec<f32> = out.value.into_data().try_to_vec::<f32>().unwrap();
             let log_std: Vec<f32> = out.log_std.into_data().try_to_vec::<f32>().unwrap();
@@ -41,6 +44,23 @@ fn burn_and_runtime_agree() {
             assert!((value[0] - fwd.value).abs() <= 1e-4);
             assert!(log_std.iter().zip(fwd.log_std).all(|(a, b)| (a - b).abs() <= 1e-6));
         }
+    }
+}
+
+/// A network with ego inputs reads them: the same image at another speed gives another
+/// plan and value, and a network without ignores the ego state.
+#[test]
+fn the_ego_inputs_reach_both_heads() {
+    let img = support::road_scene(&CameraModel::default(), None);
+    let (slow, fast) = (EgoState { speed: 2.0, ..EgoState::default() }, EgoState { speed: 9.0, ..EgoState::default() });
+    for (shape, reads) in [(support::SMALL, false), (NetworkShape { ego_inputs: 1, ..support::SMALL }, true)] {
+        let w = support::random_policy(&shape, 5);
+        let file = WeightFile::parse(&w).unwrap();
+        let policy = Policy::new(&file);
+        let mut s = Scratch::new();
+        let (a, b) = (policy.forward(&img, &slow, &mut s), policy.forward(&img, &fast, &mut s));
+        assert_eq!(a.mean != b.mean, reads, "{shape:?}");
+        assert_eq!(a.value != b.value, reads, "{shape:?}");
     }
 }
 
@@ -73,8 +93,8 @@ fn matmul_convolutions_match_burns_conv2d_in_value_and_gradient() {
             |m: &ActorCritic| AlignedBytes::from_slice(&m.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
         let before = export(&model);
 
-        let fast = model.forward(images.clone());
-        let oracle = model.forward_reference(images.clone());
+        let fast = model.forward(images.clone(), None);
+        let oracle = model.forward_reference(images.clone(), None);
         let diff = |a: Tensor<2>, b: Tensor<2>| -> f32 {
             let (a, b) = (a.into_data().try_to_vec::<f32>().unwrap(), b.into_data().try_to_vec::<f32>().unwrap());
             a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)

@@ -48,7 +48,7 @@ fn export_round_trips_and_log_probs_match_the_runtime() {
     let x = Tensor::<4>::from_data(TensorData::new(xs, [b, 3, 42, 42]), &device);
     let a = Tensor::<2>::from_data(TensorData::new(acts, [b, 12]), &device);
     for m in [&model, &back] {
-        let out = m.forward(x.clone());
+        let out = m.forward(x.clone(), None);
         let lp: Vec<f32> = log_prob(a.clone(), out.mean, out.log_std).into_data().try_to_vec::<f32>().unwrap();
         let diff = lp.iter().zip(&lps).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         println!("max |Δ log-prob| {diff:e}");
@@ -69,7 +69,7 @@ fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
             Tensor::<2>::random([b, 12], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
         )
     });
-    let old = model.valid().forward(x.clone().inner());
+    let old = model.valid().forward(x.clone().inner(), None);
     let old_lp = log_prob(acts.clone().inner(), old.mean, old.log_std);
     let targets = || Targets {
         actions: acts.clone(),
@@ -81,12 +81,13 @@ fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
         returns: Tensor::from_data(TensorData::new(vec![1.0f32; 8], [b]), &device),
         old_values: Tensor::from_inner(old.value.clone()),
     };
-    let first = ppo_loss(model.forward(x.clone()), targets(), 0.2, 1e-3, RatioMode::PerDimension);
+    let first = ppo_loss(model.forward(x.clone(), None), targets(), 0.2, 1e-3, RatioMode::PerDimension);
     assert!(first.clip_fraction == 0.0 && first.approx_kl.abs() < 1e-6, "ratio 1 before any update");
     let before = first.total.clone().into_scalar::<f32>();
     let grads = GradientsParams::from_grads(first.total.backward(), &model);
     model = optim.step(3e-4, model, grads);
-    let after = ppo_loss(model.forward(x), targets(), 0.2, 1e-3, RatioMode::PerDimension).total.into_scalar::<f32>();
+    let after =
+        ppo_loss(model.forward(x, None), targets(), 0.2, 1e-3, RatioMode::PerDimension).total.into_scalar::<f32>();
     println!("loss {before} → {after}");
     assert!(after < before);
 }

@@ -30,6 +30,7 @@ pub const SMALL: NetworkShape = NetworkShape {
     conv2_channels: 16,
     actor_hidden: [64, 64],
     critic_hidden: [64, 32],
+    ego_inputs: 0,
 };
 
 /// A policy with uniform weights scaled by 1/√fan-in (He-like), reproducible from `seed`.

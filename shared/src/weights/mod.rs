@@ -3,7 +3,7 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic  b"EGODRVW\0"
-//! 8       4     format version (u32 LE) = 1
+//! 8       4     format version (u32 LE) = 2 (1 is still read: see `legacy`)
 //! 12      4     header length H (u32 LE), ≤ MAX_HEADER_LEN
 //! 16      4     tensor data length D (u32 LE), multiple of 16
 //! 20      4     reserved, 0
@@ -19,6 +19,7 @@
 
 #[cfg(feature = "std")]
 mod encode;
+mod legacy;
 
 #[cfg(feature = "std")]
 pub use encode::{AlignedBytes, EncodeError, PolicyMetadata, assemble, encode};
@@ -29,8 +30,9 @@ use crate::network::{Activation, NetworkShape, ShapeError, TENSOR_COUNT, TensorK
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"EGODRVW\0";
-/// The only format version this reader understands.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this crate writes. Version 2 added [`NetworkShape::ego_inputs`] to the
+/// header; version 1 files (image-only networks) are still read.
+pub const FORMAT_VERSION: u32 = 2;
 /// Bytes of the fixed preamble before the header.
 pub const PREAMBLE_LEN: usize = 24;
 /// Largest accepted header.
@@ -164,7 +166,7 @@ impl core::fmt::Display for WeightError {
             }
             WeightError::BadMagic => write!(f, "not an egodrive weight file (bad magic)"),
             WeightError::UnsupportedVersion(v) => {
-                write!(f, "weight format version {v} is not supported (this reader knows {FORMAT_VERSION})")
+                write!(f, "weight format version {v} is not supported (this reader knows 1 and {FORMAT_VERSION})")
             }
             WeightError::BadLength => write!(f, "weight file declares an invalid header or data length"),
             WeightError::CrcMismatch { stored, computed } => {
@@ -216,7 +218,7 @@ impl<'a> WeightFile<'a> {
             return Err(WeightError::BadMagic);
         }
         let version = read_u32(bytes, VERSION_RANGE).ok_or(WeightError::BadMagic)?;
-        if version != FORMAT_VERSION {
+        if version != FORMAT_VERSION && version != legacy::VERSION {
             return Err(WeightError::UnsupportedVersion(version));
         }
         let header_len = read_u32(bytes, HEADER_LEN_RANGE).ok_or(WeightError::BadLength)? as usize;
@@ -239,9 +241,16 @@ impl<'a> WeightFile<'a> {
             return Err(WeightError::CrcMismatch { stored, computed });
         }
         let header_bytes = bytes.get(PREAMBLE_LEN..PREAMBLE_LEN + header_len).ok_or(WeightError::BadLength)?;
-        let header: WeightHeader = match postcard::take_from_bytes::<WeightHeader>(header_bytes) {
-            Ok((h, [])) => h,
-            _ => return Err(WeightError::HeaderDecode),
+        let header = if version == legacy::VERSION {
+            match postcard::take_from_bytes::<legacy::HeaderV1>(header_bytes) {
+                Ok((h, [])) => WeightHeader::from(h),
+                _ => return Err(WeightError::HeaderDecode),
+            }
+        } else {
+            match postcard::take_from_bytes::<WeightHeader>(header_bytes) {
+                Ok((h, [])) => h,
+                _ => return Err(WeightError::HeaderDecode),
+            }
         };
         header.network.validate().map_err(WeightError::Shape)?;
         let expected = layout_fingerprint(&header.network);
