@@ -81,6 +81,33 @@ fn critic_warmup_updates_leave_the_init_policys_actor_acting_as_it_came() {
 }
 
 #[test]
+fn a_clone_with_ego_inputs_is_trained_on_the_log_probs_it_acted_with() {
+    // A network that reads the car's speed, started from a file as a clone would be: with a
+    // learning rate of 1e-12, every update's ratio must stay 1, which holds only if the
+    // trainer joins the same ego inputs to the images as the runtime did when it acted.
+    let device = Device::flex().autodiff();
+    let mut cfg0 = tiny();
+    cfg0.network.ego_inputs = 1;
+    let start = ActorCritic::init(&cfg0.network, 5, &device);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("clone.policy");
+    std::fs::write(&path, start.valid().to_weight_file(&cfg0.network, &PolicyMetadata::default()).unwrap()).unwrap();
+    let mut cfg = TrainConfig { init_policy: Some(path), ..cfg0 };
+    cfg.ppo.learning_rate = 1e-12;
+    cfg.ppo.max_updates = 2;
+    let mut updates = 0;
+    let report = train(&cfg, |m| {
+        updates += 1;
+        assert!(m.approx_kl.abs() < 1e-6 && m.clip_fraction == 0.0, "update {}: {m:?}", m.update);
+    })
+    .unwrap();
+    assert_eq!(updates, 2);
+    let bytes = AlignedBytes::from_slice(&report.final_policy);
+    let trained = WeightFile::parse(&bytes).unwrap();
+    assert_eq!(trained.shape().ego_inputs, 1, "the policy file keeps its ego inputs");
+}
+
+#[test]
 fn an_init_policy_that_does_not_fit_is_refused_by_name() {
     let device = Device::flex().autodiff();
     let cfg0 = tiny();

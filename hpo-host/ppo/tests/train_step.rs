@@ -6,7 +6,8 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_ppo::ActorCritic;
 use egodrive_ppo::loss::{RatioMode, Targets, log_prob, ppo_loss};
-use egodrive_ppo::model::seeded_draw;
+use egodrive_ppo::model::{ego_tensor, seeded_draw};
+use egodrive_ppo::trainer;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{CameraModel, Command, WeightFile};
@@ -28,31 +29,36 @@ fn input(obs: &egodrive_shared::Observation, d: usize) -> Vec<f32> {
 #[test]
 fn export_round_trips_and_log_probs_match_the_runtime() {
     let device = Device::flex().autodiff();
-    let shape = support::SMALL;
-    let model = ActorCritic::init(&shape, 2, &device);
-    let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
-    let back = ActorCritic::from_weight_file(&WeightFile::parse(&bytes).unwrap(), &device);
-    let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
-    let cam = CameraModel::default();
-    let (mut xs, mut acts, mut lps) = (vec![], vec![], vec![]);
-    for (i, obstacle) in [None, Some((10.0, 0.0)), Some((20.0, -2.0)), None].into_iter().enumerate() {
-        let obs = support::observation(support::road_scene(&cam, obstacle), 8.0);
-        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
-        let mut cmd = Command::default();
-        rt.step(&obs, Mode::Sampled(noise), obs.header.timestamp_ns, &mut cmd);
-        xs.extend(input(&obs, 2));
-        acts.extend(cmd.policy.raw_action);
-        lps.extend(cmd.policy.log_prob);
-    }
-    let b = 4;
-    let x = Tensor::<4>::from_data(TensorData::new(xs, [b, 3, 42, 42]), &device);
-    let a = Tensor::<2>::from_data(TensorData::new(acts, [b, 12]), &device);
-    for m in [&model, &back] {
-        let out = m.forward(x.clone(), None);
-        let lp: Vec<f32> = log_prob(a.clone(), out.mean, out.log_std).into_data().try_to_vec::<f32>().unwrap();
-        let diff = lp.iter().zip(&lps).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
-        println!("max |Δ log-prob| {diff:e}");
-        assert!(diff < 1e-4);
+    // The paper's image-only network, and one that also reads the speed and acceleration:
+    // the speeds differ between observations so that the ego inputs change the log-probs.
+    for shape in [support::SMALL, egodrive_shared::NetworkShape { ego_inputs: 2, ..support::SMALL }] {
+        let model = ActorCritic::init(&shape, 2, &device);
+        let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+        let back = ActorCritic::from_weight_file(&WeightFile::parse(&bytes).unwrap(), &device);
+        let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
+        let cam = CameraModel::default();
+        let (mut xs, mut ego, mut acts, mut lps) = (vec![], vec![], vec![], vec![]);
+        let scenes = [(None, 8.0), (Some((10.0, 0.0)), 3.0), (Some((20.0, -2.0)), 12.0), (None, 0.5)];
+        for (i, (obstacle, speed)) in scenes.into_iter().enumerate() {
+            let obs = support::observation(support::road_scene(&cam, obstacle), speed);
+            let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
+            let mut cmd = Command::default();
+            rt.step(&obs, Mode::Sampled(noise), obs.header.timestamp_ns, &mut cmd);
+            xs.extend(input(&obs, 2));
+            ego.extend(trainer::ego_input(&obs, shape.ego_inputs as usize));
+            acts.extend(cmd.policy.raw_action);
+            lps.extend(cmd.policy.log_prob);
+        }
+        let b = 4;
+        let x = Tensor::<4>::from_data(TensorData::new(xs, [b, 3, 42, 42]), &device);
+        let a = Tensor::<2>::from_data(TensorData::new(acts, [b, 12]), &device);
+        for m in [&model, &back] {
+            let out = m.forward(x.clone(), ego_tensor(&ego, b, &device));
+            let lp: Vec<f32> = log_prob(a.clone(), out.mean, out.log_std).into_data().try_to_vec::<f32>().unwrap();
+            let diff = lp.iter().zip(&lps).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+            println!("ego inputs {}: max |Δ log-prob| {diff:e}", shape.ego_inputs);
+            assert!(diff < 1e-4);
+        }
     }
 }
 
