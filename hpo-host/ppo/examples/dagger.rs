@@ -29,7 +29,9 @@
 //! `STOP_MARGIN=m` (the cage's stop margin), `NOISE_RATE=r` (the camera's perception noise),
 //! `OVERSAMPLE=k` (every lane-change decision k times per epoch), `NET=paper|84` (network),
 //! `EXPERT=yardstick` (the expert's tuning, see `short_sighted`), `CRUISE=v` (diag's expert),
-//! `EGO=n` (the network also takes the first n ego inputs: 1 is the car's speed).
+//! `EGO=n` (the network also takes the first n ego inputs: 1 is the car's speed),
+//! `LR_DECAY=g` (the refits' learning rate shrinks by g per iteration), `RESUME=DIR:k` (go on
+//! from iteration k of a run written to DIR).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
@@ -164,7 +166,34 @@ fn main() -> Result<(), Error> {
         collect(&cfg, expert, &mut runtime, 1.0, 9000, samples.div_ceil(3), &mut own, &mut unseen)?;
     }
 
-    for it in 0..=iterations {
+    // `RESUME=DIR:k` goes on from iteration k of an earlier run written to DIR: it relabels
+    // iterations 0..k's decisions with the policies that run saved (the same seeds and expert
+    // shares; the random stream, shared with the fits' shuffles, differs), starts the fit from
+    // DIR/iter{k-1}.policy with a fresh optimiser, and goes on from iteration k.
+    let resume = std::env::var("RESUME").ok().map(|r| -> Result<(String, usize), Error> {
+        let (dir, k) = r.rsplit_once(':').ok_or("RESUME=DIR:k")?;
+        Ok((dir.to_string(), k.parse::<usize>()?.max(1)))
+    });
+    let resume = resume.transpose()?;
+    let first = resume.as_ref().map_or(0, |(_, k)| *k);
+    if let Some((dir, k)) = &resume {
+        for it in 0..*k {
+            let weights = if it == 0 {
+                AlignedBytes::from_slice(&export(&model, &cfg, 0)?)
+            } else {
+                AlignedBytes::from_slice(&std::fs::read(format!("{dir}/iter{}.policy", it - 1))?)
+            };
+            let mut runtime = Runtime::new(&weights, rt_cfg).map_err(|e| format!("{e:?}"))?;
+            let beta = 0.5f64.powi(it as i32);
+            collect(&cfg, expert, &mut runtime, beta, 1000 + it as u64, samples, &mut rng, &mut data)?;
+            println!("iter {it} relabelled with {dir}'s policies: data {}", data.manoeuvres.len());
+        }
+        let bytes = AlignedBytes::from_slice(&std::fs::read(format!("{dir}/iter{}.policy", k - 1))?);
+        let file = egodrive_shared::WeightFile::parse(&bytes).map_err(|e| format!("{e:?}"))?;
+        model = ActorCritic::from_weight_file(&file, &device);
+    }
+
+    for it in first..=iterations {
         let beta = 0.5f64.powi(it as i32);
         let t0 = std::time::Instant::now();
         let weights = AlignedBytes::from_slice(&export(&model, &cfg, it)?);
@@ -199,7 +228,11 @@ fn main() -> Result<(), Error> {
         );
 
         let t1 = std::time::Instant::now();
-        let (passes, lr) = if it == 0 { (2 * epochs, 1e-3) } else { (epochs, 5e-4) };
+        // `LR_DECAY=g` scales the refits' learning rate by g at each iteration after the first
+        // (5e-4 · g^(i-1)): later iterations then move the fit less, so the data of one
+        // iteration cannot undo what the previous ones taught.
+        let decay: f64 = std::env::var("LR_DECAY").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+        let (passes, lr) = if it == 0 { (2 * epochs, 1e-3) } else { (epochs, 5e-4 * decay.powi(it as i32 - 1)) };
         // `OVERSAMPLE=k` repeats every lane-change decision k times in each epoch.
         let repeat = std::env::var("OVERSAMPLE").ok().and_then(|s| s.parse().ok()).unwrap_or(1usize).max(1);
         let mut order: Vec<usize> = (0..total)
