@@ -190,6 +190,9 @@ fn main() -> Result<(), Error> {
         }
         let bytes = AlignedBytes::from_slice(&std::fs::read(format!("{dir}/iter{}.policy", k - 1))?);
         let file = egodrive_shared::WeightFile::parse(&bytes).map_err(|e| format!("{e:?}"))?;
+        if file.shape() != &cfg.network {
+            return Err(format!("{dir}/iter{}.policy: its network differs from this run's (NET, EGO)", k - 1).into());
+        }
         model = ActorCritic::from_weight_file(&file, &device);
     }
 
