@@ -165,4 +165,18 @@ fn the_shipped_fine_tuning_configs_are_valid() {
     );
     let im = kept.imitation.unwrap();
     assert_eq!((im.weight, im.decay, im.sight, im.cruise_speed, im.yardstick), (1.0, 1.0, 15.0, 6.5, true));
+
+    // PPO from the clone that also reads its speed: imitation84.toml's run without the term,
+    // 60 updates, and the network's one ego input.
+    let ego = TrainConfig::from_toml(include_str!("../configs/fine_tune_ego84.toml")).unwrap();
+    ego.check().unwrap();
+    assert_eq!(ego.network.ego_inputs, 1);
+    let mut expected = TrainConfig { imitation: None, ..kept };
+    expected.ppo.max_updates = 60;
+    expected.ppo.patience = 60;
+    expected.network.ego_inputs = 1;
+    assert_eq!(
+        ego, expected,
+        "fine_tune_ego84.toml is imitation84.toml less the term, 60 updates (patience 60), speed in"
+    );
 }
