@@ -1,0 +1,133 @@
+//! Where a policy's collisions happen (issue #4's lap target).
+//!
+//! ```text
+//! cargo run --release -p egodrive-ppo --example collisions -- CONFIG POLICY SEEDS
+//! ```
+//!
+//! Runs the deterministic policy through the runtime, as `eval` does, on the first `SEEDS`
+//! held-out seeds. For each collision it prints the decision before it: the car's speed and
+//! offset from its lane's centre, the nearest active obstacle within 15 m along the track (kind,
+//! how far ahead, its lateral offset from the car, its speed) and the nearest other car. It
+//! also says whether the car stood still (under 0.3 m/s) in the 20 s before, as a stop behind
+//! an obstacle leaves it. At the end it counts the collisions by obstacle kind
+//! and other cars, after a standstill or not, and while changing lanes or not.
+
+use egodrive_ppo::config::TrainConfig;
+use egodrive_ppo::eval::held_out_seeds;
+use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_shared::Command;
+use egodrive_shared::weights::AlignedBytes;
+use egodrive_sim::{VecEnv, World};
+use std::collections::BTreeMap;
+
+type Error = Box<dyn std::error::Error>;
+
+/// A collision within this many decisions of a standstill (20 s at 10 Hz) counts as one
+/// after a standstill.
+const STOOD_WITHIN: u32 = 200;
+
+/// What surrounded one car in the decision before a collision.
+#[derive(Debug, Clone, Default)]
+struct Scene {
+    speed: f32,
+    lane_offset: f32,
+    obstacle: Option<(String, f32, f32, f32)>,
+    other_car: Option<(f32, f32)>,
+}
+
+fn scene(world: &World, i: usize) -> Scene {
+    let (track, me) = (world.track(), &world.agents()[i]);
+    let lane = track.nearest_lane(me.frenet.d);
+    let obstacle = world
+        .obstacles()
+        .iter()
+        .filter(|o| o.active)
+        .map(|o| (o, track.delta_s(me.frenet.s, o.at.s)))
+        .filter(|(_, x)| x.abs() < 15.0)
+        .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        .map(|(o, x)| (format!("{:?}", o.kind), x, o.at.d - me.frenet.d, o.current_speed));
+    let other_car = world
+        .agents()
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(_, a)| (track.delta_s(me.frenet.s, a.frenet.s), a.frenet.d - me.frenet.d))
+        .filter(|(x, _)| x.abs() < 15.0)
+        .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+    Scene { speed: me.vehicle.speed, lane_offset: me.frenet.d - track.lane_offset(lane), obstacle, other_car }
+}
+
+fn main() -> Result<(), Error> {
+    let args: Vec<String> = std::env::args().collect();
+    let (Some(config), Some(policy), Some(seeds)) = (args.get(1), args.get(2), args.get(3)) else {
+        return Err("collisions CONFIG POLICY SEEDS".into());
+    };
+    let cfg = TrainConfig::from_toml(&std::fs::read_to_string(config)?)?;
+    cfg.check()?;
+    let weights = AlignedBytes::from_slice(&std::fs::read(policy)?);
+    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let mut env = VecEnv::new(cfg.sim.clone())?;
+    let agents = cfg.sim.agents;
+    let mut runtimes = (0..agents)
+        .map(|_| Runtime::new(&weights, rt_cfg).map_err(|e| format!("{policy}: {e:?}")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (mut episodes, mut by_what) = (0usize, BTreeMap::<String, [usize; 4]>::new());
+    for seed in held_out_seeds(seeds.parse()?) {
+        env.reset(seed);
+        let mut commands = vec![Command::default(); agents];
+        // The last decision each car stood still in.
+        let (mut still_at, mut done) = (vec![None::<u32>; agents], vec![false; agents]);
+        for step in 0..cfg.sim.max_episode_steps {
+            for (i, (runtime, cmd)) in runtimes.iter_mut().zip(commands.iter_mut()).enumerate() {
+                let obs = &env.observations()[i];
+                runtime.step(obs, Mode::Deterministic, obs.header.timestamp_ns, cmd);
+            }
+            let before: Vec<Scene> = (0..agents).map(|i| scene(env.world(), i)).collect();
+            for (i, s) in before.iter().enumerate() {
+                if s.speed < 0.3 {
+                    still_at[i] = Some(step);
+                }
+            }
+            for (i, s) in env.step(&commands)?.iter().enumerate() {
+                if done[i] {
+                    continue;
+                }
+                if s.collided {
+                    let b = &before[i];
+                    let changing = b.lane_offset.abs() > 0.5;
+                    let stood = still_at[i].is_some_and(|t| step - t < STOOD_WITHIN);
+                    let what = match (&b.obstacle, &b.other_car) {
+                        (Some((_, x, ..)), Some((y, _))) if y.abs() < x.abs() => "another car".to_string(),
+                        (Some((kind, ..)), _) => kind.clone(),
+                        (None, Some(_)) => "another car".to_string(),
+                        (None, None) => "nothing within 15 m".to_string(),
+                    };
+                    let row = by_what.entry(what.clone()).or_default();
+                    row[0] += 1;
+                    row[1] += usize::from(stood);
+                    row[2] += usize::from(changing);
+                    row[3] += usize::from(b.speed < 1.0);
+                    println!(
+                        "seed {seed} agent {i} t{step:4}: {what}; speed {:.1} m/s, off its lane centre {:+.2} m, stood still in the 20 s before: {}; obstacle {:?}; other car {:?}",
+                        b.speed, b.lane_offset, stood, b.obstacle, b.other_car
+                    );
+                }
+                if s.done() {
+                    done[i] = true;
+                    episodes += 1;
+                }
+            }
+            if done.iter().all(|d| *d) {
+                break;
+            }
+        }
+        episodes += done.iter().filter(|d| !**d).count();
+    }
+    println!(
+        "{episodes} episodes; collisions by what was hit: total, within 20 s of a standstill, off the lane centre by > 0.5 m, under 1 m/s"
+    );
+    for (what, [n, stood, changing, slow]) in &by_what {
+        println!("  {what}: {n}, {stood}, {changing}, {slow}");
+    }
+    Ok(())
+}
