@@ -162,3 +162,52 @@ impl WorldPlanSpeed {
         p[i].speed + u * (p[i + 1].speed - p[i].speed)
     }
 }
+
+/// A stop the cage plans afresh every decision — the plan a car gets while an obstacle stands
+/// within its stop margin — holds the car, even when the speed loop's integral was wound up
+/// before. (The feed-forward one lag ahead read the plan past its stop, acceleration 0, and
+/// the wound-up integral drove the car through every replanned stop at walking pace: creeping
+/// into the obstacle was every collision of the best clone in issue #4.)
+#[test]
+fn a_replanned_stop_holds_the_car_despite_a_wound_up_integral() {
+    use egodrive_runtime::SafetyCage;
+    use egodrive_shared::{CameraModel, EgoState, SafetyLimits};
+    let limits = ControllerLimits::default();
+    let cage = SafetyCage {
+        limits: limits.safety_limits_within(SafetyLimits::default()),
+        camera: CameraModel::default(),
+        trajectory: TrajectoryConfig::default(),
+    };
+    let (params, gains) = (VehicleParams::default(), TrackingGains::default());
+    // Up a 5 % grade the controller does not know of: the car trails the plan and the
+    // integral winds up to make up the difference.
+    let uphill = VehicleParams { rolling_resistance: params.rolling_resistance + 0.5, ..params };
+    let mut sut = Controller::new();
+    let mut car = VehicleState::at(Pose::default(), 10.0);
+    for _ in 0..100 {
+        assert!(sut.offer(&cruise(), &car, &limits, 0).is_accepted());
+        for _ in 0..10 {
+            let act = sut.actuate(&car, &params, &gains, 0.01);
+            car.step(&uphill, &act, 0.01);
+        }
+        car.pose = Pose::default();
+    }
+    // On the flat, stops planned afresh from the measured state every decision. Where the
+    // car slows to walking pace, it must come to rest within a few centimetres.
+    let mut slow_at = None;
+    for _ in 0..60 {
+        let plan = cage.minimum_risk(&EgoState { speed: car.speed, accel: car.accel, ..EgoState::default() });
+        assert!(sut.offer(&plan, &car, &limits, 0).is_accepted());
+        for _ in 0..10 {
+            let act = sut.actuate(&car, &params, &gains, 0.01);
+            car.step(&params, &act, 0.01);
+            if car.speed < 0.5 && slow_at.is_none() {
+                slow_at = Some(car.pose.x);
+            }
+        }
+    }
+    let rolled = slow_at.map(|x| car.pose.x - x);
+    println!("after 6 s of stops: {:.3} m/s, rolled {rolled:?} m from 0.5 m/s", car.speed);
+    assert_eq!(car.speed, 0.0, "still rolling at {:.3} m/s after 6 s of stops", car.speed);
+    assert!(rolled.is_some_and(|r| r < 0.2), "rolled {rolled:?} m on from 0.5 m/s");
+}

@@ -11,14 +11,20 @@
 //! also says whether the car stood still (under 0.3 m/s) in the 20 s before, as a stop behind
 //! an obstacle leaves it. At the end it counts the collisions by obstacle kind
 //! and other cars, after a standstill or not, and while changing lanes or not.
+//!
+//! With `TRACE=N` in the environment it also prints each colliding car's last `N` decisions:
+//! its speed and acceleration, the rules the cage applied and the stop distance it imposed,
+//! the plan's speed one point ahead, and the controller's verdict. (That is how the creep into
+//! obstacles after a stop was traced to the car controller, not the cage: every decision the
+//! cage planned a stop, and the car rolled on.)
 
 use egodrive_ppo::config::TrainConfig;
 use egodrive_ppo::eval::held_out_seeds;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::Command;
 use egodrive_shared::weights::AlignedBytes;
-use egodrive_sim::{VecEnv, World};
-use std::collections::BTreeMap;
+use egodrive_shared::{Command, SafetyRule};
+use egodrive_sim::{AgentStep, VecEnv, World};
+use std::collections::{BTreeMap, VecDeque};
 
 type Error = Box<dyn std::error::Error>;
 
@@ -30,6 +36,7 @@ const STOOD_WITHIN: u32 = 200;
 #[derive(Debug, Clone, Default)]
 struct Scene {
     speed: f32,
+    accel: f32,
     lane_offset: f32,
     obstacle: Option<(String, f32, f32, f32)>,
     other_car: Option<(f32, f32)>,
@@ -54,7 +61,32 @@ fn scene(world: &World, i: usize) -> Scene {
         .map(|(_, a)| (track.delta_s(me.frenet.s, a.frenet.s), a.frenet.d - me.frenet.d))
         .filter(|(x, _)| x.abs() < 15.0)
         .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
-    Scene { speed: me.vehicle.speed, lane_offset: me.frenet.d - track.lane_offset(lane), obstacle, other_car }
+    Scene {
+        speed: me.vehicle.speed,
+        accel: me.vehicle.accel,
+        lane_offset: me.frenet.d - track.lane_offset(lane),
+        obstacle,
+        other_car,
+    }
+}
+
+/// One decision of a traced car: its state, what the cage did, and what the controller did.
+fn decision(step: u32, scene: &Scene, cmd: &Command, outcome: &AgentStep) -> String {
+    let rules: Vec<String> = SafetyRule::ALL
+        .iter()
+        .filter(|r| cmd.safety.flags.contains(**r) && **r != SafetyRule::ActionClamped)
+        .map(|r| format!("{r:?}"))
+        .collect();
+    let ahead = cmd.trajectory.points.get(1).map_or(f32::NAN, |p| p.speed);
+    format!(
+        "t{step:4}: {:.3} m/s, {:+.3} m/s²; cage {} (stop in {:.2} m); plan {:.3} m/s one point ahead; {:?}",
+        scene.speed,
+        scene.accel,
+        if rules.is_empty() { "-".to_string() } else { rules.join("+") },
+        cmd.safety.stop_distance,
+        ahead,
+        outcome.controller
+    )
 }
 
 fn main() -> Result<(), Error> {
@@ -71,12 +103,14 @@ fn main() -> Result<(), Error> {
     let mut runtimes = (0..agents)
         .map(|_| Runtime::new(&weights, rt_cfg).map_err(|e| format!("{policy}: {e:?}")))
         .collect::<Result<Vec<_>, _>>()?;
+    let trace: usize = std::env::var("TRACE").ok().map(|n| n.parse()).transpose()?.unwrap_or(0);
     let (mut episodes, mut by_what) = (0usize, BTreeMap::<String, [usize; 4]>::new());
     for seed in held_out_seeds(seeds.parse()?) {
         env.reset(seed);
         let mut commands = vec![Command::default(); agents];
         // The last decision each car stood still in.
         let (mut still_at, mut done) = (vec![None::<u32>; agents], vec![false; agents]);
+        let mut recent = vec![VecDeque::<String>::new(); agents];
         for step in 0..cfg.sim.max_episode_steps {
             for (i, (runtime, cmd)) in runtimes.iter_mut().zip(commands.iter_mut()).enumerate() {
                 let obs = &env.observations()[i];
@@ -91,6 +125,13 @@ fn main() -> Result<(), Error> {
             for (i, s) in env.step(&commands)?.iter().enumerate() {
                 if done[i] {
                     continue;
+                }
+                if trace > 0 {
+                    let line = decision(step, &before[i], &commands[i], s);
+                    if recent[i].len() == trace {
+                        recent[i].pop_front();
+                    }
+                    recent[i].push_back(line);
                 }
                 if s.collided {
                     let b = &before[i];
@@ -111,8 +152,12 @@ fn main() -> Result<(), Error> {
                         "seed {seed} agent {i} t{step:4}: {what}; speed {:.1} m/s, off its lane centre {:+.2} m, stood still in the 20 s before: {}; obstacle {:?}; other car {:?}",
                         b.speed, b.lane_offset, stood, b.obstacle, b.other_car
                     );
+                    for line in recent[i].drain(..) {
+                        println!("    {line}");
+                    }
                 }
                 if s.done() {
+                    recent[i].clear();
                     done[i] = true;
                     episodes += 1;
                 }

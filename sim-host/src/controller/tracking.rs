@@ -1,4 +1,5 @@
-//! Trajectory tracking: pure-pursuit steering and a PI speed loop with feed-forward.
+//! Trajectory tracking: pure-pursuit steering and a PI speed loop with feed-forward; a plan at
+//! rest one actuator lag ahead is a stop, held on the brake.
 
 use egodrive_shared::Trajectory;
 use egodrive_shared::dims::TRAJECTORY_POINTS;
@@ -145,16 +146,28 @@ impl Tracker {
                 // first-order lag the car then delivers about the plan's acceleration now,
                 // instead of trailing it by the lag (which made every replanned braking ramp
                 // start again from a weaker deceleration).
-                let a_ref = plan.reference(t + params.accel_lag).map_or(a_now, |(_, a)| a);
+                let ahead = plan.reference(t + params.accel_lag);
+                let a_ref = ahead.map_or(a_now, |(_, a)| a);
+                // A plan at rest one lag ahead is a stop: past its stop the plan's acceleration
+                // is 0, and with the speed error near 0 (every replan starts from the measured
+                // speed) nothing would brake, so the car would roll on at whatever the integral
+                // holds. Hold it as a driver does, on the brake.
+                let stopping = ahead.is_none_or(|(v_ahead, _)| v_ahead <= 0.0);
                 let error = v_ref - v.speed;
                 // Anti-windup: at standstill the brakes hold the car, so a negative integral
-                // (left over from braking) must not keep them on once the plan moves off.
+                // (left over from braking) must not keep them on once the plan moves off; and
+                // a positive one (left over from pulling away or a grade) must not push the
+                // car through a stop.
                 if v.speed <= 0.0 {
                     self.integral = self.integral.max(0.0);
                 }
+                if stopping {
+                    self.integral = self.integral.min(0.0);
+                }
                 self.integral =
                     (self.integral + gains.speed_ki * error * dt).clamp(-gains.integral_limit, gains.integral_limit);
-                a_ref + gains.speed_kp * error + self.integral
+                let demand = a_ref + gains.speed_kp * error + self.integral;
+                if stopping { demand.min(-gains.brake_decel) } else { demand }
             }
             None => -gains.brake_decel,
         };
