@@ -1,7 +1,8 @@
 //! The car controller accepts what the baseline plans and names each kind of violation.
 
+use egodrive_runtime::SafetyCage;
 use egodrive_runtime::trajectory::expand;
-use egodrive_shared::{Command, Trajectory, TrajectoryConfig};
+use egodrive_shared::{CameraModel, Command, EgoState, SafetyLimits, Trajectory, TrajectoryConfig};
 use egodrive_sim::controller::{Controller, check};
 use egodrive_sim::drivers::{Driver, answer};
 use egodrive_sim::vehicle::VehicleState;
@@ -116,6 +117,15 @@ fn a_command_for_another_observation_is_rejected_as_such() {
     assert_eq!(cmd.header.sequence, env.observations()[0].header.sequence);
 }
 
+/// The safety cage with its default limits tightened to fit inside the controller's `limits`.
+fn cage_within(limits: &ControllerLimits) -> SafetyCage {
+    SafetyCage {
+        limits: limits.safety_limits_within(SafetyLimits::default()),
+        camera: CameraModel::default(),
+        trajectory: TrajectoryConfig::default(),
+    }
+}
+
 /// A braking ramp replanned every decision from the delivered state — what the safety cage
 /// sends when it must stop — is delivered by the car despite its actuator lag: the
 /// controller feeds the plan's acceleration forward one lag ahead. (Fed forward at the
@@ -123,14 +133,8 @@ fn a_command_for_another_observation_is_rejected_as_such() {
 /// the car lost under half the speed the ramp plans.)
 #[test]
 fn a_replanned_braking_ramp_is_delivered_through_the_actuator_lag() {
-    use egodrive_runtime::SafetyCage;
-    use egodrive_shared::{CameraModel, EgoState, SafetyLimits};
     let limits = ControllerLimits::default();
-    let cage = SafetyCage {
-        limits: limits.safety_limits_within(SafetyLimits::default()),
-        camera: CameraModel::default(),
-        trajectory: TrajectoryConfig::default(),
-    };
+    let cage = cage_within(&limits);
     let (params, gains) = (VehicleParams::default(), TrackingGains::default());
     let mut sut = Controller::new();
     let v0 = 10.0;
@@ -170,14 +174,8 @@ impl WorldPlanSpeed {
 /// into the obstacle was every collision of the best clone in issue #4.)
 #[test]
 fn a_replanned_stop_holds_the_car_despite_a_wound_up_integral() {
-    use egodrive_runtime::SafetyCage;
-    use egodrive_shared::{CameraModel, EgoState, SafetyLimits};
     let limits = ControllerLimits::default();
-    let cage = SafetyCage {
-        limits: limits.safety_limits_within(SafetyLimits::default()),
-        camera: CameraModel::default(),
-        trajectory: TrajectoryConfig::default(),
-    };
+    let cage = cage_within(&limits);
     let (params, gains) = (VehicleParams::default(), TrackingGains::default());
     // Up a 5 % grade the controller does not know of: the car trails the plan and the
     // integral winds up to make up the difference.
