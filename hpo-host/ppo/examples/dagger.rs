@@ -31,7 +31,8 @@
 //! `EXPERT=yardstick` (the expert's tuning, see `short_sighted`), `CRUISE=v` (diag's expert),
 //! `EGO=n` (the network also takes the first n ego inputs: 1 is the car's speed),
 //! `LR_DECAY=g` (the refits' learning rate shrinks by g per iteration), `RESUME=DIR:k` (go on
-//! from iteration k of a run written to DIR).
+//! from iteration k of a run written to DIR), `SNAPSHOTS=p` (also write the weights after each
+//! pass from pass p on, for weight averaging).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
@@ -242,10 +243,17 @@ fn main() -> Result<(), Error> {
             .flat_map(|j| std::iter::repeat_n(j, if data.manoeuvres[j] == Manoeuvre::Keeping { 1 } else { repeat }))
             .collect();
         let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, side };
+        // `SNAPSHOTS=p` writes the weights after every pass from pass p on, as
+        // `iter{it}-pass{e}.policy`: the points along one fit's path that stochastic weight
+        // averaging (Izmailov et al. 2018; the `soup` example) averages.
+        let snapshots: Option<usize> = std::env::var("SNAPSHOTS").ok().and_then(|s| s.parse().ok());
         for e in 0..passes {
             order.shuffle(&mut rng);
             let (fitted, mse) = clone_pass(model, &mut optim, &demos, &order, lr, &device);
             model = fitted;
+            if snapshots.is_some_and(|p| e >= p) {
+                std::fs::write(format!("{out}/iter{it}-pass{e}.policy"), export(&model, &cfg, it + 1)?)?;
+            }
             if e < 2 || e + 1 == passes || (e + 1) % 10 == 0 {
                 println!("  epoch {e}: mse {mse:.5} ({:.1}s)", t1.elapsed().as_secs_f32());
             }
