@@ -32,7 +32,8 @@
 //! `EGO=n` (the network also takes the first n ego inputs: 1 is the car's speed),
 //! `LR_DECAY=g` (the refits' learning rate shrinks by g per iteration), `RESUME=DIR:k` (go on
 //! from iteration k of a run written to DIR), `SNAPSHOTS=p` (also write the weights after each
-//! pass from pass p on, for weight averaging).
+//! pass from pass p on, for weight averaging), `FRESH=1` (refit each iteration from the initial
+//! weights instead of the last fit's).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
@@ -151,6 +152,11 @@ fn main() -> Result<(), Error> {
     let device = Device::flex().autodiff();
     let mut model = ActorCritic::init(&cfg.network, cfg.seed, &device);
     let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
+    // `FRESH=1` refits each iteration from these initial weights, with a new optimiser and
+    // iteration 0's passes and learning rate, on all the data so far (DAgger as Ross et al.
+    // state it); the latest fit still drives the next collection.
+    let fresh = std::env::var("FRESH").is_ok_and(|v| v == "1");
+    let initial = model.clone();
     let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
     let expert = short_sighted(sight, cruise);
     let mut data = Dataset::default();
@@ -236,7 +242,12 @@ fn main() -> Result<(), Error> {
         // (5e-4 · g^(i-1)): later iterations then move the fit less, so the data of one
         // iteration cannot undo what the previous ones taught.
         let decay: f64 = std::env::var("LR_DECAY").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
-        let (passes, lr) = if it == 0 { (2 * epochs, 1e-3) } else { (epochs, 5e-4 * decay.powi(it as i32 - 1)) };
+        let (passes, lr) =
+            if it == 0 || fresh { (2 * epochs, 1e-3) } else { (epochs, 5e-4 * decay.powi(it as i32 - 1)) };
+        if fresh && it > 0 {
+            model = initial.clone();
+            optim = AdamConfig::new().with_epsilon(1e-5).init();
+        }
         // `OVERSAMPLE=k` repeats every lane-change decision k times in each epoch.
         let repeat = std::env::var("OVERSAMPLE").ok().and_then(|s| s.parse().ok()).unwrap_or(1usize).max(1);
         let mut order: Vec<usize> = (0..total)
