@@ -3,7 +3,9 @@
 //! input/255 → conv 8×8/4 → ReLU → conv 4×4/2 → ReLU → flatten (HWC) → actor FC → ReLU →
 //! FC → ReLU → FC12 (mean) with a state-independent log-std; critic FC → ReLU → FC → ReLU
 //! → FC1 (value) on the same encoder. A network with ego inputs joins the first
-//! `ego_inputs` of [`EgoState::features`] to the flattened encoder before both heads.
+//! `ego_inputs` of [`EgoState::features`] to the flattened encoder before both heads. A network
+//! of several plans has a wider mean head, every plan's 12 outputs and then one score per
+//! plan; its mean is the highest-scoring plan's (the first of equal scores).
 //!
 //! Speed comes from the input being a segmentation image: a pixel takes one of nine
 //! palette colours, so the first convolution's per-pixel term (3 inputs × C outputs) is a
@@ -16,7 +18,8 @@
 
 use egodrive_shared::dims::{
     ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH,
-    MAX_CONV1_CHANNELS, MAX_CONV1_SIDE, MAX_CONV2_CHANNELS, MAX_EGO_INPUTS, MAX_FLAT, MAX_HIDDEN,
+    MAX_CONV1_CHANNELS, MAX_CONV1_SIDE, MAX_CONV2_CHANNELS, MAX_EGO_INPUTS, MAX_FLAT, MAX_HIDDEN, MAX_MEAN_OUTPUTS,
+    MAX_PLANS,
 };
 use egodrive_shared::palette::CLASS_COUNT;
 use egodrive_shared::{Class, EgoState, NetworkShape, SegmentationImage, TensorKind, WeightFile};
@@ -50,6 +53,8 @@ pub struct Scratch {
     flat: [f32; MAX_DENSE_INPUT],
     h1: [f32; MAX_HIDDEN],
     h2: [f32; MAX_HIDDEN],
+    /// The mean head's outputs: every plan's, then the plans' scores.
+    head: [f32; MAX_MEAN_OUTPUTS],
     patch: [f32; CONV2_PATCH],
     nz: NonZero,
 }
@@ -66,6 +71,7 @@ impl Scratch {
             flat: [0.0; MAX_DENSE_INPUT],
             h1: [0.0; MAX_HIDDEN],
             h2: [0.0; MAX_HIDDEN],
+            head: [0.0; MAX_MEAN_OUTPUTS],
             patch: [0.0; CONV2_PATCH],
             nz: NonZero::new(),
         }
@@ -87,6 +93,12 @@ pub struct Forward {
     pub log_std: [f32; ACTION_DIM],
     /// Critic value.
     pub value: f32,
+    /// Which plan the mean is (0 for a network of one plan).
+    pub plan: u8,
+    /// Every plan's knots, in plan order (only the first for a network of one plan).
+    pub plans: [[f32; ACTION_DIM]; MAX_PLANS],
+    /// Every plan's score (all 0 for a network of one plan).
+    pub scores: [f32; MAX_PLANS],
 }
 
 /// A loaded policy: tensor views plus the first convolution's palette table.
@@ -203,6 +215,17 @@ fn dense(x: &[f32], w: &[f32], b: &[f32], out: &mut [f32], relu: bool, nz: &mut 
             *o = o.max(0.0);
         }
     }
+}
+
+/// The highest of `scores` (the first of equal ones).
+pub fn best_plan(scores: &[f32]) -> u8 {
+    let mut best = 0;
+    for (k, score) in scores.iter().enumerate() {
+        if *score > scores.get(best).copied().unwrap_or(f32::NEG_INFINITY) {
+            best = k;
+        }
+    }
+    best as u8
 }
 
 impl<'w> Policy<'w> {
@@ -374,7 +397,23 @@ impl<'w> Policy<'w> {
         let [w1, b1, w2, b2, w3, b3] = self.t.actor;
         dense(flat, w1, b1, &mut s.h1[..a1], true, &mut s.nz);
         dense(&s.h1[..a1], w2, b2, &mut s.h2[..a2], true, &mut s.nz);
-        dense(&s.h2[..a2], w3, b3, &mut out.mean, false, &mut s.nz);
+        let outputs = shape.mean_outputs().min(MAX_MEAN_OUTPUTS);
+        if let Some(head) = s.head.get_mut(..outputs) {
+            dense(&s.h2[..a2], w3, b3, head, false, &mut s.nz);
+        }
+        let plans = (shape.plans as usize).clamp(1, MAX_PLANS);
+        for (knots, head) in out.plans.iter_mut().zip(s.head.chunks_exact(ACTION_DIM)).take(plans) {
+            for (o, h) in knots.iter_mut().zip(head) {
+                *o = *h;
+            }
+        }
+        if plans > 1 {
+            for (score, head) in out.scores.iter_mut().zip(s.head.get(plans * ACTION_DIM..outputs).unwrap_or(&[])) {
+                *score = *head;
+            }
+            out.plan = best_plan(&out.scores[..plans]);
+        }
+        out.mean = out.plans.get(out.plan as usize).copied().unwrap_or_default();
         let [w1, b1, w2, b2, w3, b3] = self.t.critic;
         dense(flat, w1, b1, &mut s.h1[..k1], true, &mut s.nz);
         dense(&s.h1[..k1], w2, b2, &mut s.h2[..k2], true, &mut s.nz);

@@ -69,6 +69,20 @@ fn the_version_1_fixture_drives_as_the_current_one() {
     assert_eq!(old_hashes, GOLDEN_SMALL_V1);
 }
 
+/// The version-2 file (committed before plans existed) still gives the hashes pinned before
+/// them, policy id included: reading a mean head of several plans changed no bit of a
+/// network of one.
+#[test]
+fn the_version_2_fixture_gives_the_hashes_pinned_before_plans() {
+    let old = egodrive_shared::weights::AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v2.policy"));
+    let cases = [
+        run(&old, None, 10.0, Mode::Deterministic),
+        run(&old, None, 10.0, Mode::Sampled(noise())),
+        run(&old, Some((9.0, 0.0)), 15.0, Mode::Deterministic),
+    ];
+    assert_eq!(cases.each_ref().map(|(c, _)| command_hash(c)), GOLDEN_SMALL_V2);
+}
+
 /// A network that also reads the ego state gives fixed bits too.
 #[test]
 fn a_network_with_ego_inputs_gives_the_golden_hashes() {
@@ -96,11 +110,14 @@ fn paper_network_gives_the_golden_hashes() {
 }
 
 /// Hashes of the ego-input network's commands at 4 and 10 m/s.
-const GOLDEN_EGO: [u64; 2] = [0x3d71c21e90ace213, 0xc7bb3724c510d6a9];
+const GOLDEN_EGO: [u64; 2] = [0x204e2bf28858bff9, 0xaae81b863c3c1477];
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else.
-const GOLDEN_SMALL: [u64; 3] = [0x559a1d8b415e1551, 0xf3562230add8ed9b, 0x6431b44638c37015];
+const GOLDEN_SMALL: [u64; 3] = [0x3fba9e2f5c2726c5, 0x38accee8c158fcfb, 0x6e566cdb658fffc1];
+/// The same for the version-2 file of the same weights, pinned before version 3 (plans).
+const GOLDEN_SMALL_V2: [u64; 3] = [0x559a1d8b415e1551, 0xf3562230add8ed9b, 0x6431b44638c37015];
 /// The same for the version-1 file of the same weights, pinned before version 2.
 const GOLDEN_SMALL_V1: [u64; 3] = [0x324ec8659fae0408, 0x433bc76a59aacef2, 0x153a6f67b6abaff4];
+/// (Every golden hash includes the policy id, the file's CRC, which format version 3 changed.)
 /// CRC of the generated paper-size weight file, and the hashes of its commands (the second
 /// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xcb19d903, [0x1e610ac72e8f9af8, 0x1d97c18f2e370b8b]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0xe8cf6c63f670ad92, 0x344f5beaf86e9a25]);

@@ -66,8 +66,8 @@ fn a_flipped_bit_is_refused_by_the_crc() {
 #[test]
 fn another_version_is_refused() {
     let mut b = fixture().to_vec();
-    b[8..12].copy_from_slice(&3u32.to_le_bytes());
-    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(3)));
+    b[8..12].copy_from_slice(&4u32.to_le_bytes());
+    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(4)));
     let mut b = fixture().to_vec();
     b[0] = b'X';
     assert_eq!(parse(&b), Err(WeightError::BadMagic));
@@ -87,6 +87,39 @@ fn a_version_1_file_is_read_as_an_image_only_network() {
     assert_eq!(old_file.header(), new_file.header());
     for spec in SMALL.tensors() {
         assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
+    }
+}
+
+/// A file written before plans existed (format version 2, committed as it was) still loads,
+/// as the network of one plan it is, with the very tensors the current file holds.
+#[test]
+fn a_version_2_file_is_read_as_a_network_of_one_plan() {
+    let old = AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v2.policy"));
+    assert_eq!(u32::from_le_bytes(old[8..12].try_into().unwrap()), 2);
+    let (old_file, new) = (WeightFile::parse(&old).expect("version 2 loads"), fixture());
+    let new_file = WeightFile::parse(&new).unwrap();
+    assert_eq!(old_file.shape().plans, 1);
+    assert_eq!(old_file.header(), new_file.header());
+    for spec in SMALL.tensors() {
+        assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
+    }
+}
+
+/// Several plans widen the mean head alone: each plan's 12 outputs, then a score each.
+#[test]
+fn plans_widen_the_mean_head_alone() {
+    let shape = NetworkShape { plans: 3, ..SMALL };
+    let file_bytes = random_policy(&shape, 7);
+    let file = WeightFile::parse(&file_bytes).expect("valid");
+    assert_eq!(file.shape().plans, 3);
+    assert_eq!(file.tensor(TensorKind::ActorMeanWeight).len(), 64 * 39);
+    assert_eq!(file.tensor(TensorKind::ActorMeanBias).len(), 39);
+    assert_eq!(file.tensor(TensorKind::ActorLogStd).len(), 12);
+    let one = WeightFile::parse(&fixture()).map(|f| f.tensor(TensorKind::ActorFc2Weight).len()).unwrap();
+    assert_eq!(file.tensor(TensorKind::ActorFc2Weight).len(), one);
+    for plans in [0, 4] {
+        let bad = NetworkShape { plans, ..SMALL };
+        assert_eq!(bad.validate(), Err(ShapeError::Plans(plans)));
     }
 }
 

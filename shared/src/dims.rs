@@ -42,6 +42,11 @@ pub const MAX_DOWNSAMPLE: usize = 4;
 /// ([`EgoState::features`](crate::messages::EgoState::features)).
 pub const MAX_EGO_INPUTS: usize = 4;
 
+/// Most plans (knot sets) a network's mean head may offer ([`NetworkShape::plans`]).
+pub const MAX_PLANS: usize = 3;
+/// Largest mean-head output: every plan's knots, then one score per plan.
+pub const MAX_MEAN_OUTPUTS: usize = MAX_PLANS * ACTION_DIM + MAX_PLANS;
+
 /// Output side of a valid (unpadded) convolution.
 pub const fn conv_out(input: usize, kernel: usize, stride: usize) -> usize {
     if input < kernel || stride == 0 { 0 } else { (input - kernel) / stride + 1 }

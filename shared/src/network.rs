@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dims::{
     ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH,
-    MAX_CONV1_CHANNELS, MAX_CONV2_CHANNELS, MAX_DOWNSAMPLE, MAX_EGO_INPUTS, MAX_HIDDEN, conv_out,
+    MAX_CONV1_CHANNELS, MAX_CONV2_CHANNELS, MAX_DOWNSAMPLE, MAX_EGO_INPUTS, MAX_HIDDEN, MAX_PLANS, conv_out,
 };
 
 /// Hidden activation of every layer but the heads' outputs.
@@ -37,6 +37,18 @@ pub struct NetworkShape {
     /// paper's network) sees the image only.
     #[serde(default)]
     pub ego_inputs: u8,
+    /// Plans the actor's mean head offers: 1 (the default, the paper's, and every network PPO
+    /// trains) is one set of knots. More is one set per manoeuvre (for 3: keep the lane, change
+    /// to the lane of higher index, to the lane of lower index) followed by one score each;
+    /// the runtime drives the highest-scoring plan. Why: a single set of knots fitted to
+    /// demonstrations that sometimes keep and sometimes change lanes in states that look alike
+    /// learns their average, half a lane change (docs/lap-target.md, "The hedge committed").
+    #[serde(default = "one_plan")]
+    pub plans: u8,
+}
+
+fn one_plan() -> u8 {
+    1
 }
 
 /// Why a [`NetworkShape`] is not one the runtime can run.
@@ -55,6 +67,8 @@ pub enum ShapeError {
     EmptyEncoder,
     /// More ego inputs than [`MAX_EGO_INPUTS`].
     EgoInputs(u8),
+    /// No plan, or more than [`MAX_PLANS`].
+    Plans(u8),
 }
 
 impl NetworkShape {
@@ -66,6 +80,7 @@ impl NetworkShape {
         actor_hidden: [256, 256],
         critic_hidden: [256, 256],
         ego_inputs: 0,
+        plans: 1,
     };
 
     /// Checks the shape against the topology and the runtime's maxima.
@@ -92,6 +107,9 @@ impl NetworkShape {
         }
         if self.ego_inputs as usize > MAX_EGO_INPUTS {
             return Err(ShapeError::EgoInputs(self.ego_inputs));
+        }
+        if self.plans == 0 || self.plans as usize > MAX_PLANS {
+            return Err(ShapeError::Plans(self.plans));
         }
         Ok(())
     }
@@ -121,6 +139,13 @@ impl NetworkShape {
         self.flat_len() + self.ego_inputs as usize
     }
 
+    /// Outputs of the actor's mean head: [`ACTION_DIM`] per plan, then one score per plan
+    /// when there is more than one.
+    pub const fn mean_outputs(&self) -> usize {
+        let plans = self.plans as usize;
+        if plans > 1 { plans * (ACTION_DIM + 1) } else { ACTION_DIM }
+    }
+
     /// The tensor table: every parameter tensor, in file order, with its shape. The heads'
     /// first weights have one row per flattened value, then one per ego input.
     pub fn tensors(&self) -> [TensorSpec; TENSOR_COUNT] {
@@ -129,6 +154,7 @@ impl NetworkShape {
         let [a1, a2] = self.actor_hidden.map(u32::from);
         let [k1, k2] = self.critic_hidden.map(u32::from);
         let (ck1, ck2, ic, act) = (CONV1_KERNEL as u32, CONV2_KERNEL as u32, IMAGE_CHANNELS as u32, ACTION_DIM as u32);
+        let means = self.mean_outputs() as u32;
         use TensorKind::*;
         [
             TensorSpec::new(Conv1Weight, &[ck1, ck1, ic, c1]),
@@ -139,8 +165,8 @@ impl NetworkShape {
             TensorSpec::new(ActorFc1Bias, &[a1]),
             TensorSpec::new(ActorFc2Weight, &[a1, a2]),
             TensorSpec::new(ActorFc2Bias, &[a2]),
-            TensorSpec::new(ActorMeanWeight, &[a2, act]),
-            TensorSpec::new(ActorMeanBias, &[act]),
+            TensorSpec::new(ActorMeanWeight, &[a2, means]),
+            TensorSpec::new(ActorMeanBias, &[means]),
             TensorSpec::new(ActorLogStd, &[act]),
             TensorSpec::new(CriticFc1Weight, &[flat, k1]),
             TensorSpec::new(CriticFc1Bias, &[k1]),

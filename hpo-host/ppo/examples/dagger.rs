@@ -33,7 +33,9 @@
 //! `LR_DECAY=g` (the refits' learning rate shrinks by g per iteration), `RESUME=DIR:k` (go on
 //! from iteration k of a run written to DIR), `SNAPSHOTS=p` (also write the weights after each
 //! pass from pass p on, for weight averaging), `FRESH=1` (refit each iteration from the initial
-//! weights instead of the last fit's).
+//! weights instead of the last fit's), `PLANS=3` (a network of three plans, keep, change up,
+//! change down: each label fits its manoeuvre's knots, and the scores learn the manoeuvre;
+//! `RESUME` from a network of one plan starts every plan as its knots, every score at 0).
 //! After each fit it prints the lateral knots' squared error on the training data itself,
 //! split by what the expert's plan does (keep the lane, begin a lane change, continue one),
 //! beside that of a plan with no lateral offset; for the decisions that begin a change, how
@@ -66,19 +68,26 @@ type Error = Box<dyn std::error::Error>;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// What agent `i`'s expert plan does: keep the lane, begin a lane change (the plan ends in
-/// another lane and the car is still within 0.5 m of its lane's centre) or continue one.
-fn manoeuvre(world: &World, i: usize, plan: &Trajectory) -> Manoeuvre {
+/// another lane and the car is still within 0.5 m of its lane's centre) or continue one; and
+/// the plan it belongs to in a network of three (0 keeps the lane, 1 ends in a lane of higher
+/// index, 2 in one of lower index).
+fn manoeuvre(world: &World, i: usize, plan: &Trajectory) -> (Manoeuvre, u8) {
     let (track, me) = (world.track(), &world.agents()[i]);
     let (pose, end) = (me.vehicle.pose, plan.points[plan.points.len() - 1]);
     let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
     let f = track.project(pose.x + c * end.x - s * end.y, pose.y + s * end.x + c * end.y);
-    let lane = track.nearest_lane(me.frenet.d);
-    if track.nearest_lane(f.d) == lane {
-        Manoeuvre::Keeping
+    let (lane, target) = (track.nearest_lane(me.frenet.d), track.nearest_lane(f.d));
+    let which = match target.cmp(&lane) {
+        std::cmp::Ordering::Equal => 0,
+        std::cmp::Ordering::Greater => 1,
+        std::cmp::Ordering::Less => 2,
+    };
+    if target == lane {
+        (Manoeuvre::Keeping, which)
     } else if (me.frenet.d - track.lane_offset(lane)).abs() < 0.5 {
-        Manoeuvre::Beginning
+        (Manoeuvre::Beginning, which)
     } else {
-        Manoeuvre::Changing
+        (Manoeuvre::Changing, which)
     }
 }
 
@@ -99,6 +108,9 @@ fn config() -> TrainConfig {
     }
     if let Some(e) = std::env::var("EGO").ok().and_then(|s| s.parse().ok()) {
         cfg.network.ego_inputs = e;
+    }
+    if let Some(p) = std::env::var("PLANS").ok().and_then(|s| s.parse().ok()) {
+        cfg.network.plans = p;
     }
     cfg.sim.obstacle_supersampling = 2;
     cfg.sim.max_episode_steps = 2000;
@@ -132,6 +144,8 @@ struct Dataset {
     ego: Vec<f32>,
     labels: Vec<f32>,
     manoeuvres: Vec<Manoeuvre>,
+    /// The plan each label belongs to ([`manoeuvre`]).
+    plans: Vec<u8>,
 }
 
 fn main() -> Result<(), Error> {
@@ -197,10 +211,20 @@ fn main() -> Result<(), Error> {
         }
         let bytes = AlignedBytes::from_slice(&std::fs::read(format!("{dir}/iter{}.policy", k - 1))?);
         let file = egodrive_shared::WeightFile::parse(&bytes).map_err(|e| format!("{e:?}"))?;
-        if file.shape() != &cfg.network {
-            return Err(format!("{dir}/iter{}.policy: its network differs from this run's (NET, EGO)", k - 1).into());
-        }
-        model = ActorCritic::from_weight_file(&file, &device);
+        let one_plan = egodrive_shared::NetworkShape { plans: 1, ..cfg.network };
+        model = if file.shape() == &cfg.network {
+            ActorCritic::from_weight_file(&file, &device)
+        } else if file.shape() == &one_plan {
+            // A network of one plan goes on as several: each plan starts as its knots, every
+            // score at 0 (so the first plan, keeping the lane, drives until the fit says more).
+            let widened = AlignedBytes::from_slice(&widen(&file, &cfg.network)?);
+            let file = egodrive_shared::WeightFile::parse(&widened).map_err(|e| format!("{e:?}"))?;
+            ActorCritic::from_weight_file(&file, &device)
+        } else {
+            return Err(
+                format!("{dir}/iter{}.policy: its network differs from this run's (NET, EGO, PLANS)", k - 1).into()
+            );
+        };
     }
 
     for it in first..=iterations {
@@ -253,7 +277,8 @@ fn main() -> Result<(), Error> {
         let mut order: Vec<usize> = (0..total)
             .flat_map(|j| std::iter::repeat_n(j, if data.manoeuvres[j] == Manoeuvre::Keeping { 1 } else { repeat }))
             .collect();
-        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, side };
+        let plans: &[u8] = if cfg.network.plans > 1 { &data.plans } else { &[] };
+        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, plans, side };
         // `SNAPSHOTS=p` writes the weights after every pass from pass p on, as
         // `iter{it}-pass{e}.policy`: the points along one fit's path that stochastic weight
         // averaging (Izmailov et al. 2018; the `soup` example) averages.
@@ -302,6 +327,35 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
+/// `file`'s weights as a network of `shape`'s plans: every plan's mean head a copy of the
+/// file's, and every score's weights 0.
+fn widen(file: &egodrive_shared::WeightFile<'_>, shape: &NetworkShape) -> Result<Vec<u8>, Error> {
+    use egodrive_shared::TensorKind::{ActorMeanBias, ActorMeanWeight};
+    let plans = shape.plans as usize;
+    let width = file.tensor(ActorMeanBias).len().max(1);
+    let widened = |t: &[f32], width: usize| -> Vec<f32> {
+        t.chunks(width)
+            .flat_map(|row| {
+                let knots = row.iter().copied().cycle().take(plans * width);
+                knots.chain(std::iter::repeat_n(0.0, plans))
+            })
+            .collect()
+    };
+    let (weight, bias) = (widened(file.tensor(ActorMeanWeight), width), widened(file.tensor(ActorMeanBias), width));
+    let header = file.header();
+    let meta = PolicyMetadata {
+        run_id: header.run_id.to_string(),
+        seed: header.seed,
+        update: header.update,
+        hyperparameters: vec![],
+    };
+    Ok(egodrive_shared::weights::encode(shape, &meta, |kind| match kind {
+        ActorMeanWeight => &weight,
+        ActorMeanBias => &bias,
+        other => file.tensor(other),
+    })?)
+}
+
 /// Labels `samples` decisions into `data` from episodes seeded `seed`: the expert drives each
 /// decision with probability `beta`, `runtime` (deterministic, through its cage) otherwise.
 /// Returns the decisions kept, the episodes ended and those terminated.
@@ -328,7 +382,9 @@ fn collect(
             let (plan, label) = teacher.decide(env.world(), i);
             let standing = obs.ego.speed < 0.3 && label.iter().skip(1).step_by(2).all(|v| *v < -0.95);
             if !standing || rng.random_bool(0.05) {
-                data.manoeuvres.push(manoeuvre(env.world(), i, &plan));
+                let (m, which) = manoeuvre(env.world(), i, &plan);
+                data.manoeuvres.push(m);
+                data.plans.push(which);
                 data.images.extend(network_input(&obs, d));
                 data.ego.extend(ego_input(&obs, cfg.network.ego_inputs as usize));
                 data.labels.extend(label);

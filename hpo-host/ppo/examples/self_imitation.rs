@@ -181,7 +181,7 @@ fn main() -> Result<(), Error> {
         let mut order: Vec<usize> =
             (0..total).flat_map(|j| std::iter::repeat_n(j, if data.passing[j] { repeat } else { 1 })).collect();
         let t1 = std::time::Instant::now();
-        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, side };
+        let demos = Demonstrations { images: &data.images, ego: &data.ego, labels: &data.labels, plans: &[], side };
         for e in 0..passes {
             order.shuffle(&mut rng);
             let (fitted, mse) = clone_pass(model, &mut optim, &demos, &order, 3e-4, &device);

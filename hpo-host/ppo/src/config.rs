@@ -1,7 +1,7 @@
 //! [`TrainConfig`]: every hyperparameter, the network shape, the simulator and the safety
 //! limits, from TOML (unknown keys refused, missing keys defaulted), with presets.
 
-use egodrive_shared::dims::MAX_EGO_INPUTS;
+use egodrive_shared::dims::{MAX_EGO_INPUTS, MAX_PLANS};
 use egodrive_shared::network::ShapeError;
 use egodrive_shared::{NetworkShape, SafetyLimits};
 use egodrive_sim::SimConfig;
@@ -347,8 +347,16 @@ impl TrainConfig {
                 );
                 return Err(ConfigError { key: "network.ego_inputs", reason });
             }
+            Err(ShapeError::Plans(n)) => {
+                return Err(ConfigError { key: "network.plans", reason: format!("must be 1 to {MAX_PLANS}; got {n}") });
+            }
             Err(e) => return Err(ConfigError { key: "network", reason: format!("{e:?}") }),
             Ok(()) => {}
+        }
+        if self.network.plans != 1 {
+            // The clipped surrogate needs the log-probability of a Gaussian; a choice among
+            // plans has none here. Networks of several plans are fitted by imitation.
+            return bad("network.plans", "PPO trains networks of one plan (several are fitted by the dagger example)");
         }
         if let Err(e) = self.sim.validate() {
             return Err(ConfigError { key: "sim", reason: e.to_string() });
@@ -380,6 +388,14 @@ mod tests {
         let mut c = TrainConfig::preset(Preset::Quick);
         c.ppo.knot_noise_length = f32::NAN;
         assert_eq!(c.check().unwrap_err().key, "ppo.knot_noise_length");
+        // PPO trains networks of one plan; a count the runtime cannot run is its own reason.
+        for (plans, why) in [(3, "one plan"), (7, "1 to 3")] {
+            let mut c = TrainConfig::preset(Preset::Quick);
+            c.network.plans = plans;
+            let e = c.check().unwrap_err();
+            assert_eq!(e.key, "network.plans");
+            assert!(e.reason.contains(why), "{}", e.reason);
+        }
         let e = TrainConfig::from_toml("[ppo]\nbatchsize = 3\n").unwrap_err();
         assert!(e.to_string().contains("batchsize"), "{e}");
     }

@@ -139,13 +139,24 @@ pub struct Demonstrations<'a> {
     pub ego: &'a [f32],
     /// The decisions' labels, [`ACTION_DIM`] each.
     pub labels: &'a [f32],
+    /// The plan each label belongs to, one per decision, for a network of several plans
+    /// (for 3: 0 keeps the lane, 1 changes to the lane of higher index, 2 to the lower);
+    /// empty for a network of one.
+    pub plans: &'a [u8],
     /// Side of the network input, pixels.
     pub side: usize,
 }
 
+/// Weight of the plans' cross-entropy beside the knots' mean squared error. The error of a
+/// good fit is about 0.003 and a confident choice's cross-entropy about 0.1, so at 0.05 the
+/// choice carries a share of the gradient like the knots' instead of drowning them.
+pub const PLAN_CHOICE_WEIGHT: f32 = 0.05;
+
 /// One pass of behaviour cloning: the decisions of `order` (indices into `demos`, repeats
 /// allowed) in minibatches of 256 (a last one under 128 is dropped), each one Adam step on the
-/// mean squared error between the policy's mean and the labels. Returns the model and the
+/// mean squared error between the policy's mean and the labels. A network of several plans
+/// fits each label with the plan it belongs to (the others are left alone), and its scores by
+/// their cross-entropy with those plans, weighted by [`PLAN_CHOICE_WEIGHT`]. Returns the model and the
 /// pass's mean loss (NaN, and the model untouched, when the images or ego inputs do not
 /// match the labels and the network). Used by the imitation examples (`dagger`, `self_imitation`).
 pub fn clone_pass(
@@ -159,12 +170,19 @@ pub fn clone_pass(
     let px = 3 * demos.side * demos.side;
     let e = model.ego_inputs();
     let decisions = demos.labels.len() / ACTION_DIM;
-    if demos.images.len() != decisions * px || demos.ego.len() != decisions * e {
+    let plans = model.plans();
+    let plans_ok = if plans > 1 {
+        demos.plans.len() == decisions && demos.plans.iter().all(|p| (*p as usize) < plans)
+    } else {
+        demos.plans.is_empty()
+    };
+    if demos.images.len() != decisions * px || demos.ego.len() != decisions * e || !plans_ok {
         // Nothing would line up with its label: no step, and a loss that no one can miss.
         log::error!(
-            "clone_pass: {decisions} labels, {} image and {} ego values (the network takes {px} and {e} each)",
+            "clone_pass: {decisions} labels, {} image and {} ego values, {} plan labels (the network takes {px} and {e} each, and has {plans} plans)",
             demos.images.len(),
-            demos.ego.len()
+            demos.ego.len(),
+            demos.plans.len()
         );
         return (model, f32::NAN);
     }
@@ -174,6 +192,7 @@ pub fn clone_pass(
         let mut pix = Vec::with_capacity(b * px);
         let mut lab = Vec::with_capacity(b * ACTION_DIM);
         let mut ego = Vec::with_capacity(b * e);
+        let mut plan = Vec::with_capacity(b);
         for &j in chunk {
             let (Some(image), Some(label), Some(ego_j)) = (
                 demos.images.get(j * px..(j + 1) * px),
@@ -185,6 +204,7 @@ pub fn clone_pass(
             pix.extend(image.iter().map(|v| *v as f32 / 255.0));
             lab.extend_from_slice(label);
             ego.extend_from_slice(ego_j);
+            plan.push(demos.plans.get(j).copied().unwrap_or(0) as i64);
         }
         let b = lab.len() / ACTION_DIM;
         if b == 0 {
@@ -196,7 +216,18 @@ pub fn clone_pass(
         // pass never reaches stays registered in burn's autodiff graph, and the graph's
         // bookkeeping then grew until it took 89 % of the CPU in a 100-pass fit.
         let unused = (out.value.sum() + out.log_std.sum()).mul_scalar(0.0);
-        let loss = (out.mean - target).square().mean() + unused;
+        let loss = if plans > 1 {
+            let index = Tensor::<3, Int>::from_data(TensorData::new(plan, [b, 1, 1]), device);
+            let knots = out.head.clone().slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]);
+            let fitted = knots.gather(1, index.clone().repeat_dim(2, ACTION_DIM)).reshape([b, ACTION_DIM]);
+            let scores = out.head.slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
+            let log_p = burn::tensor::activation::log_softmax(scores, 1).gather(1, index.reshape([b, 1]));
+            (fitted - target).square().mean() - log_p.mean().mul_scalar(PLAN_CHOICE_WEIGHT)
+                + unused
+                + out.mean.sum().mul_scalar(0.0)
+        } else {
+            (out.mean - target).square().mean() + unused
+        };
         sum += loss.clone().detach().into_scalar::<f32>();
         count += 1;
         let grads = GradientsParams::from_grads(loss.backward(), &model);

@@ -42,12 +42,17 @@ pub struct ActorCritic {
     value: Linear,
     /// Ego inputs joined to the flattened encoding ([`NetworkShape::ego_inputs`]).
     ego_inputs: usize,
+    /// Plans of the mean head ([`NetworkShape::plans`]).
+    plans: usize,
 }
 
 /// Outputs of one batched forward pass.
 pub struct ActorCriticOutput {
-    /// `[batch, 12]`
+    /// `[batch, 12]`: the highest-scoring plan's, as the runtime chooses.
     pub mean: Tensor<2>,
+    /// `[batch, NetworkShape::mean_outputs]`: the mean head as it is, every plan's 12 outputs
+    /// and then the plans' scores (the same as `mean` for a network of one plan).
+    pub head: Tensor<2>,
     /// `[12]`, clamped
     pub log_std: Tensor<1>,
     /// `[batch]`
@@ -105,7 +110,7 @@ impl ActorCritic {
             conv2: Conv2dConfig::new([c1, c2], [CONV2_KERNEL; 2]).with_stride([CONV2_STRIDE; 2]).init(device),
             actor1: LinearConfig::new(flat, a1).init(device),
             actor2: LinearConfig::new(a1, a2).init(device),
-            mean: LinearConfig::new(a2, ACTION_DIM)
+            mean: LinearConfig::new(a2, shape.mean_outputs())
                 .with_initializer(Initializer::Normal { mean: 0.0, std: MEAN_HEAD_STD })
                 .init(device),
             // σ ≈ 0.2: on a lateral knot ±2.4 m, which the cage's smooth repair turns into a
@@ -116,7 +121,13 @@ impl ActorCritic {
             critic2: LinearConfig::new(k1, k2).init(device),
             value: LinearConfig::new(k2, 1).init(device),
             ego_inputs: shape.ego_inputs as usize,
+            plans: (shape.plans as usize).max(1),
         }
+    }
+
+    /// Plans the mean head offers ([`NetworkShape::plans`]).
+    pub fn plans(&self) -> usize {
+        self.plans
     }
 
     /// Ego inputs the network takes per sample after its image ([`NetworkShape::ego_inputs`]).
@@ -207,12 +218,13 @@ impl ActorCritic {
         };
         let a = relu(self.actor1.forward(flat.clone()));
         let a = relu(self.actor2.forward(a));
-        let mean = self.mean.forward(a);
+        let head = self.mean.forward(a);
+        let mean = chosen_plan(head.clone(), self.plans);
         let v = relu(self.critic1.forward(flat));
         let v = relu(self.critic2.forward(v));
         let value = self.value.forward(v).reshape([b]);
         let log_std = self.log_std.val().clamp(LOG_STD_RANGE.0, LOG_STD_RANGE.1);
-        ActorCriticOutput { mean, log_std, value }
+        ActorCriticOutput { mean, head, log_std, value }
     }
 
     /// The parameters of the critic's own layers (not the shared encoder's).
@@ -262,7 +274,7 @@ impl ActorCritic {
         m.actor1.bias = Some(vector(ActorFc1Bias));
         m.actor2.weight = dense(ActorFc2Weight, a1, a2);
         m.actor2.bias = Some(vector(ActorFc2Bias));
-        m.mean.weight = dense(ActorMeanWeight, a2, ACTION_DIM);
+        m.mean.weight = dense(ActorMeanWeight, a2, shape.mean_outputs());
         m.mean.bias = Some(vector(ActorMeanBias));
         m.log_std = vector(ActorLogStd);
         m.critic1.weight = dense(CriticFc1Weight, flat, k1);
@@ -311,6 +323,18 @@ impl ActorCritic {
             tensors.iter().find(|(t, _)| *t == k).map_or(&[][..], |(_, v)| v)
         })
     }
+}
+
+/// The knots of each sample's highest-scoring plan, `[batch, 12]`, from the mean head's
+/// `[batch, plans·13]` (the head itself for one plan).
+pub fn chosen_plan(head: Tensor<2>, plans: usize) -> Tensor<2> {
+    if plans <= 1 {
+        return head;
+    }
+    let b = head.dims()[0];
+    let scores = head.clone().slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
+    let index = scores.argmax(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM);
+    head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]).gather(1, index).reshape([b, ACTION_DIM])
 }
 
 /// `[batch, ego.len() / batch]` from host values, or `None` when there are none.

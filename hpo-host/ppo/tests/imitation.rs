@@ -108,7 +108,7 @@ fn a_cloning_pass_fits_the_mean_to_the_labels_and_leaves_log_std_alone() {
     let b = 160;
     let images: Vec<u8> = noise(b * 3 * side * side, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
     let labels: Vec<f32> = noise(b * 12, 7.0).iter().map(|v| 0.6 * v).collect();
-    let demos = Demonstrations { images: &images, ego: &[], labels: &labels, side };
+    let demos = Demonstrations { images: &images, ego: &[], labels: &labels, plans: &[], side };
     let start = ActorCritic::init(&shape, 3, &device);
     let learner = |m: &ActorCritic| Learner::new(m.clone(), 1e-8, 1, side, &device);
     let before = distance(&learner(&start), side, b, &labels);
@@ -249,4 +249,56 @@ fn imitation_without_a_world_to_label_from_is_refused() {
     let err = train_with(&cfg, &mut rollout, None, |_, _| {}).unwrap_err();
     assert!(matches!(err, TrainError::ImitationNeedsWorld), "{err}");
     assert!(err.to_string().contains("in-process"), "{err}");
+}
+
+/// A network of three plans fitted to labels of two manoeuvres learns to choose each label's
+/// plan from the image, and fits that plan's knots to it: the mean it drives is the label's,
+/// not the average of the two.
+#[test]
+fn a_network_of_three_plans_learns_to_choose_the_labels_plan() {
+    let device = Device::flex().autodiff();
+    let shape = egodrive_shared::NetworkShape { plans: 3, ..support::SMALL };
+    let side = shape.input_side();
+    let b = 256;
+    let px = 3 * side * side;
+    // Two kinds of image, dim and bright: the dim ones change to the higher lane, the bright
+    // ones to the lower, each with its own knots.
+    let base = noise(b * px, 0.3);
+    let images: Vec<u8> = base
+        .iter()
+        .enumerate()
+        .map(|(i, v)| if i / px < b / 2 { (v.abs() * 100.0) as u8 } else { 155 + (v.abs() * 100.0) as u8 })
+        .collect();
+    let plans: Vec<u8> = (0..b).map(|j| if j < b / 2 { 1 } else { 2 }).collect();
+    let labels: Vec<f32> = (0..b).flat_map(|j| [if j < b / 2 { 0.5 } else { -0.5 }, 0.2].repeat(6)).collect();
+    let demos = Demonstrations { images: &images, ego: &[], labels: &labels, plans: &plans, side };
+    let mut model = ActorCritic::init(&shape, 3, &device);
+    let mut optim = burn::optim::AdamConfig::new().init();
+    let order: Vec<usize> = (0..b).collect();
+    let mut losses = Vec::new();
+    for _ in 0..150 {
+        let (fitted, loss) = clone_pass(model, &mut optim, &demos, &order, 3e-3, &device);
+        model = fitted;
+        losses.push(loss);
+    }
+    let pixels: Vec<f32> = images.iter().map(|v| *v as f32 / 255.0).collect();
+    let out = model.valid().forward_pixels(&pixels, &[], b, side, &Device::flex());
+    let head: Vec<f32> = out.head.into_data().try_to_vec::<f32>().unwrap();
+    let mean: Vec<f32> = out.mean.into_data().try_to_vec::<f32>().unwrap();
+    let chose = (0..b)
+        .filter(|&j| {
+            let s = &head[j * 39 + 36..j * 39 + 39];
+            let best = (0..3).fold(0, |m, k| if s[k] > s[m] { k } else { m });
+            best == plans[j] as usize
+        })
+        .count();
+    let error = mean.iter().zip(&labels).map(|(m, l)| (m - l) * (m - l)).sum::<f32>() / labels.len() as f32;
+    println!("loss {} -> {}; chose the label's plan {chose} of {b}; squared error {error}", losses[0], losses[149]);
+    assert!(chose >= b * 95 / 100, "{chose} of {b}");
+    // The average of the two labels (laterals 0) would leave 0.25 on the laterals.
+    assert!(error < 0.01, "{error}");
+    // The loss needs its plan labels: without them no step is taken.
+    let without = Demonstrations { plans: &[], ..demos };
+    let (_, loss) = clone_pass(model, &mut optim, &without, &order, 3e-3, &device);
+    assert!(loss.is_nan());
 }

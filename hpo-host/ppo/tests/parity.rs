@@ -11,8 +11,10 @@ use egodrive_shared::{CameraModel, EgoState, NetworkShape, WeightFile};
 fn burn_and_runtime_agree() {
     let device = Device::flex();
     let with_ego = NetworkShape { ego_inputs: 4, ..support::SMALL };
+    let with_plans = NetworkShape { plans: 3, ..with_ego };
     let ego = EgoState { speed: 7.3, accel: -0.8, yaw_rate: 0.05, steering: 0.02, timestamp_ns: 0 };
-    for shape in [NetworkShape::PAPER, support::SMALL, with_ego] {
+    let mut chosen = Vec::new();
+    for shape in [NetworkShape::PAPER, support::SMALL, with_ego, with_plans] {
         let w = support::random_policy(&shape, 3);
         let file = WeightFile::parse(&w).unwrap();
         let policy = Policy::new(&file);
@@ -36,6 +38,19 @@ fn burn_and_runtime_agree() {
             let e = ego.features()[..shape.ego_inputs as usize].to_vec();
             let out = model.forward(x, egodrive_ppo::model::ego_tensor(&e, 1, &device));
             let mean: Vec<f32> = out.mean.into_data().try_to_vec::<f32>().unwrap();
+            let head: Vec<f32> = out.head.into_data().try_to_vec::<f32>().unwrap();
+            assert_eq!(head.len(), shape.mean_outputs());
+            if shape.plans > 1 {
+                // The runtime drives the plan burn scores highest, and burn's mean is its knots.
+                let p = shape.plans as usize;
+                let scores = &head[p * 12..];
+                let best = (0..p).fold(0, |b, k| if scores[k] > scores[b] { k } else { b });
+                assert_eq!(fwd.plan as usize, best, "scores {scores:?}");
+                assert_eq!(&mean[..], &head[best * 12..(best + 1) * 12]);
+                chosen.push(best);
+            } else {
+                assert_eq!(fwd.plan, 0);
+            }
             let value: Vec<f32> = out.value.into_data().try_to_vec::<f32>().unwrap();
             let log_std: Vec<f32> = out.log_std.into_data().try_to_vec::<f32>().unwrap();
             let max_diff = mean.iter().zip(fwd.mean).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -45,6 +60,7 @@ fn burn_and_runtime_agree() {
             assert!(log_std.iter().zip(fwd.log_std).all(|(a, b)| (a - b).abs() <= 1e-6));
         }
     }
+    assert_eq!(chosen.len(), 2, "both scenes ran the network of three plans");
 }
 
 /// A network with ego inputs reads them: the same image at another speed gives another

@@ -31,6 +31,7 @@ pub const SMALL: NetworkShape = NetworkShape {
     actor_hidden: [64, 64],
     critic_hidden: [64, 32],
     ego_inputs: 0,
+    plans: 1,
 };
 
 /// A policy with uniform weights scaled by 1/√fan-in (He-like), reproducible from `seed`.

@@ -1,18 +1,22 @@
-//! Version 1 of the weight file, still read: its header is version 2's without
-//! [`NetworkShape::ego_inputs`], so every version-1 file is an image-only network. Its tensor
-//! table and layout fingerprint are those of that shape with `ego_inputs = 0`, so nothing but
-//! the header's decoding differs.
+//! Earlier versions of the weight file, still read. Version 1's header is version 3's without
+//! [`NetworkShape::ego_inputs`] and [`NetworkShape::plans`], version 2's without `plans`: every
+//! version-1 file is an image-only network of one plan, every version-2 file a network of one
+//! plan. The tensor table and layout fingerprint are those of the shape so completed, so
+//! nothing but the header's decoding differs.
 
 use serde::Deserialize;
 
 use super::{Hyperparameter, MAX_HYPERPARAMETERS, RUN_ID_MAX, TensorDescriptor, WeightHeader};
 use crate::network::{Activation, NetworkShape, TENSOR_COUNT};
 
-/// The format version this module reads.
-pub const VERSION: u32 = 1;
+/// The format version before ego inputs.
+pub const VERSION_1: u32 = 1;
+/// The format version before plans.
+pub const VERSION_2: u32 = 2;
 
+/// A version-1 shape.
 #[derive(Deserialize)]
-struct ShapeV1 {
+pub struct ShapeV1 {
     downsample: u8,
     conv1_channels: u16,
     conv2_channels: u16,
@@ -20,10 +24,48 @@ struct ShapeV1 {
     critic_hidden: [u16; 2],
 }
 
-/// A version-1 header, field for field.
+/// A version-2 shape.
 #[derive(Deserialize)]
-pub struct HeaderV1 {
-    network: ShapeV1,
+pub struct ShapeV2 {
+    downsample: u8,
+    conv1_channels: u16,
+    conv2_channels: u16,
+    actor_hidden: [u16; 2],
+    critic_hidden: [u16; 2],
+    ego_inputs: u8,
+}
+
+impl From<ShapeV1> for ShapeV2 {
+    fn from(n: ShapeV1) -> Self {
+        ShapeV2 {
+            downsample: n.downsample,
+            conv1_channels: n.conv1_channels,
+            conv2_channels: n.conv2_channels,
+            actor_hidden: n.actor_hidden,
+            critic_hidden: n.critic_hidden,
+            ego_inputs: 0,
+        }
+    }
+}
+
+impl From<ShapeV2> for NetworkShape {
+    fn from(n: ShapeV2) -> Self {
+        NetworkShape {
+            downsample: n.downsample,
+            conv1_channels: n.conv1_channels,
+            conv2_channels: n.conv2_channels,
+            actor_hidden: n.actor_hidden,
+            critic_hidden: n.critic_hidden,
+            ego_inputs: n.ego_inputs,
+            plans: 1,
+        }
+    }
+}
+
+/// An old header, field for field, with the shape of its version.
+#[derive(Deserialize)]
+pub struct OldHeader<S> {
+    network: S,
     activation: Activation,
     layout_fingerprint: u32,
     run_id: heapless::String<RUN_ID_MAX>,
@@ -33,25 +75,23 @@ pub struct HeaderV1 {
     tensors: heapless::Vec<TensorDescriptor, TENSOR_COUNT>,
 }
 
-impl From<HeaderV1> for WeightHeader {
-    fn from(h: HeaderV1) -> Self {
-        let n = h.network;
+/// A version-1 header.
+pub type HeaderV1 = OldHeader<ShapeV1>;
+/// A version-2 header.
+pub type HeaderV2 = OldHeader<ShapeV2>;
+
+impl<S: Into<ShapeV2>> OldHeader<S> {
+    /// The header as the current version states it.
+    pub fn upgrade(self) -> WeightHeader {
         WeightHeader {
-            network: NetworkShape {
-                downsample: n.downsample,
-                conv1_channels: n.conv1_channels,
-                conv2_channels: n.conv2_channels,
-                actor_hidden: n.actor_hidden,
-                critic_hidden: n.critic_hidden,
-                ego_inputs: 0,
-            },
-            activation: h.activation,
-            layout_fingerprint: h.layout_fingerprint,
-            run_id: h.run_id,
-            seed: h.seed,
-            update: h.update,
-            hyperparameters: h.hyperparameters,
-            tensors: h.tensors,
+            network: NetworkShape::from(self.network.into()),
+            activation: self.activation,
+            layout_fingerprint: self.layout_fingerprint,
+            run_id: self.run_id,
+            seed: self.seed,
+            update: self.update,
+            hyperparameters: self.hyperparameters,
+            tensors: self.tensors,
         }
     }
 }

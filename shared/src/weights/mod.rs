@@ -3,7 +3,7 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic  b"EGODRVW\0"
-//! 8       4     format version (u32 LE) = 2 (1 is still read: see `legacy`)
+//! 8       4     format version (u32 LE) = 3 (1 and 2 are still read: see `legacy`)
 //! 12      4     header length H (u32 LE), ≤ MAX_HEADER_LEN
 //! 16      4     tensor data length D (u32 LE), multiple of 16
 //! 20      4     reserved, 0
@@ -31,8 +31,9 @@ use crate::network::{Activation, NetworkShape, ShapeError, TENSOR_COUNT, TensorK
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"EGODRVW\0";
 /// The format version this crate writes. Version 2 added [`NetworkShape::ego_inputs`] to the
-/// header; version 1 files (image-only networks) are still read.
-pub const FORMAT_VERSION: u32 = 2;
+/// header, version 3 [`NetworkShape::plans`]; files of versions 1 (image-only networks) and 2
+/// (networks of one plan) are still read.
+pub const FORMAT_VERSION: u32 = 3;
 /// Bytes of the fixed preamble before the header.
 pub const PREAMBLE_LEN: usize = 24;
 /// Largest accepted header.
@@ -166,7 +167,7 @@ impl core::fmt::Display for WeightError {
             }
             WeightError::BadMagic => write!(f, "not an egodrive weight file (bad magic)"),
             WeightError::UnsupportedVersion(v) => {
-                write!(f, "weight format version {v} is not supported (this reader knows 1 and {FORMAT_VERSION})")
+                write!(f, "weight format version {v} is not supported (this reader knows 1 to {FORMAT_VERSION})")
             }
             WeightError::BadLength => write!(f, "weight file declares an invalid header or data length"),
             WeightError::CrcMismatch { stored, computed } => {
@@ -218,7 +219,7 @@ impl<'a> WeightFile<'a> {
             return Err(WeightError::BadMagic);
         }
         let version = read_u32(bytes, VERSION_RANGE).ok_or(WeightError::BadMagic)?;
-        if version != FORMAT_VERSION && version != legacy::VERSION {
+        if version != FORMAT_VERSION && version != legacy::VERSION_1 && version != legacy::VERSION_2 {
             return Err(WeightError::UnsupportedVersion(version));
         }
         let header_len = read_u32(bytes, HEADER_LEN_RANGE).ok_or(WeightError::BadLength)? as usize;
@@ -241,9 +242,14 @@ impl<'a> WeightFile<'a> {
             return Err(WeightError::CrcMismatch { stored, computed });
         }
         let header_bytes = bytes.get(PREAMBLE_LEN..PREAMBLE_LEN + header_len).ok_or(WeightError::BadLength)?;
-        let header = if version == legacy::VERSION {
+        let header = if version == legacy::VERSION_1 {
             match postcard::take_from_bytes::<legacy::HeaderV1>(header_bytes) {
-                Ok((h, [])) => WeightHeader::from(h),
+                Ok((h, [])) => h.upgrade(),
+                _ => return Err(WeightError::HeaderDecode),
+            }
+        } else if version == legacy::VERSION_2 {
+            match postcard::take_from_bytes::<legacy::HeaderV2>(header_bytes) {
+                Ok((h, [])) => h.upgrade(),
                 _ => return Err(WeightError::HeaderDecode),
             }
         } else {
