@@ -27,35 +27,15 @@ use egodrive_runtime::{Knots, Mode, Runtime, RuntimeConfig};
 use egodrive_shared::dims::{ACTION_DIM, KNOTS};
 use egodrive_shared::weights::AlignedBytes;
 use egodrive_shared::{Command, TrajectoryConfig};
+use egodrive_sim::VecEnv;
 use egodrive_sim::drivers::Driver;
+use egodrive_sim::drivers::baseline::{blend, lateral_at};
 use egodrive_sim::track::wrap_angle;
-use egodrive_sim::{Pose, Track, VecEnv};
 
 type Error = Box<dyn std::error::Error>;
 
 /// Lane width the ego-only estimate assumes, m.
 const LANE_WIDTH: f32 = 3.5;
-
-/// The ego-frame lateral position of the track point at offset `d` whose ego-frame forward
-/// position is `x` (the baseline's construction).
-fn lateral_at(track: &Track, pose: &Pose, s0: f32, d: f32, x: f32) -> f32 {
-    let mut s = s0 + x;
-    let mut local = (x, 0.0);
-    for _ in 0..3 {
-        let p = track.pose(s, d);
-        local = pose.to_local(p.x, p.y);
-        s += x - local.0;
-    }
-    local.1
-}
-
-/// Cubic Hermite from `d0` (slope `m0`) to `goal` (slope 0) over `length`: the baseline's
-/// lane-change shape.
-fn blend(d0: f32, m0: f32, goal: f32, length: f32, x: f32) -> f32 {
-    let u = (x / length).clamp(0.0, 1.0);
-    let (u2, u3) = (u * u, u * u * u);
-    (2.0 * u3 - 3.0 * u2 + 1.0) * d0 + (u3 - 2.0 * u2 + u) * length * m0 + (-2.0 * u3 + 3.0 * u2) * goal
-}
 
 /// Forward distance of each knot along the policy's own speed plan.
 fn knot_distances(knots: &Knots, v0: f32, cfg: &TrajectoryConfig) -> [f32; KNOTS] {

@@ -147,9 +147,10 @@ pub struct Demonstrations<'a> {
     pub side: usize,
 }
 
-/// Weight of the plans' cross-entropy beside the knots' mean squared error. The error of a
-/// good fit is about 0.003 and a confident choice's cross-entropy about 0.1, so at 0.05 the
-/// choice carries a share of the gradient like the knots' instead of drowning them.
+/// Weight of the plans' cross-entropy beside the knots' mean squared error. The knots' error
+/// of the DAgger fits is about 0.003 and a choice at even odds costs ln 3 ≈ 1.1, so at 1 the
+/// choice would drown the knots; 0.05 is a first guess, not tuned (docs/lap-target.md,
+/// "Three plans").
 pub const PLAN_CHOICE_WEIGHT: f32 = 0.05;
 
 /// One pass of behaviour cloning: the decisions of `order` (indices into `demos`, repeats

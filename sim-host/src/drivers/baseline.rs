@@ -433,8 +433,8 @@ impl LateralPath {
 }
 
 /// Offset at distance `x` of a cubic Hermite from offset `d0` with slope `m0` to `goal` with
-/// slope 0 over `length` (then `goal`).
-fn blend(d0: f32, m0: f32, goal: f32, length: f32, x: f32) -> f32 {
+/// slope 0 over `length` (then `goal`): the shape of the baseline's lane changes.
+pub fn blend(d0: f32, m0: f32, goal: f32, length: f32, x: f32) -> f32 {
     let u = (x / length).clamp(0.0, 1.0);
     let (u2, u3) = (u * u, u * u * u);
     let h00 = 2.0 * u3 - 3.0 * u2 + 1.0;
@@ -552,8 +552,9 @@ fn direct_trajectory(
 }
 
 /// The ego-frame lateral position of the point at offset `d` on the track whose ego-frame
-/// forward position is `x` (found by correcting the station twice).
-fn lateral_at(track: &Track, pose: &crate::track::Pose, s0: f32, d: f32, x: f32) -> f32 {
+/// forward position is `x` (found by correcting the station twice), for a car at `pose` whose
+/// rear axle is at station `s0`.
+pub fn lateral_at(track: &Track, pose: &crate::track::Pose, s0: f32, d: f32, x: f32) -> f32 {
     let mut s = s0 + x;
     let mut local = (x, 0.0);
     for _ in 0..3 {
