@@ -40,6 +40,15 @@ fn bench_step(c: &mut Criterion) {
                 black_box(rt.step(black_box(o), Mode::Sampled(noise), o.header.timestamp_ns, &mut cmd))
             })
         });
+        // The corridor rule's worst case: the road ends inside the stopping distance, so
+        // every bend is tried and fails before the cage brakes.
+        let ending = observation(road_ending_scene(&CameraModel::default(), 6.0), 8.0);
+        c.bench_function(&format!("step/{name}/road_ends"), |b| {
+            b.iter(|| {
+                let noise: [f32; 12] = core::array::from_fn(|_| rng.unit());
+                black_box(rt.step(black_box(&ending), Mode::Sampled(noise), ending.header.timestamp_ns, &mut cmd))
+            })
+        });
         // Percentiles: criterion reports the mean, the ECU engineer needs the tail.
         let mut samples: Vec<f64> = (0..3000)
             .map(|i| {

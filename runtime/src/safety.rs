@@ -6,7 +6,10 @@
 //!    heading change; a violating plan is blended toward its smooth core, a constant-
 //!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
-//! 4. corridor — the path must stay on drivable pixels within stopping distance;
+//! 4. corridor — the car's body must stay on drivable pixels within stopping distance; a path
+//!    that leaves them is first bent back onto them (the smallest bend, of a bounded set, that
+//!    keeps the road and every limit); where no bend does, the car brakes before the edge along
+//!    the bend that leaves the road least;
 //! 5. obstacles — obstacle pixels across the front bumper along the path (the bumper line
 //!    swept pixel by pixel, so a bicycle one pixel wide counts), within stopping distance or
 //!    the TTC threshold, make the cage brake to stop before them;
@@ -20,7 +23,7 @@ use egodrive_shared::camera::PixelPoint;
 use egodrive_shared::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH};
 use egodrive_shared::{
     CameraModel, Class, EgoState, MESSAGE_VERSION, Observation, SafetyFlags, SafetyLimits, SafetyReport, SafetyRule,
-    SegmentationImage, Trajectory, TrajectoryConfig,
+    SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
 };
 
 use crate::speed::{BrakingProfile, SpeedProfile};
@@ -43,6 +46,14 @@ const MAX_SWEEP_SAMPLES: usize = 32;
 /// centre ray meets, so an obstacle overlapping the car's side by a sliver may be labelled
 /// only on pixels just beyond it.
 const SWEEP_MARGIN: f32 = 0.2;
+/// Steps of the corridor bend: up to this many times [`BEND_STEP`] to either side.
+const BEND_STEPS: usize = 12;
+/// Smallest corridor bend, curvature added to the path, 1/m (0.06 at the most: a 17 m
+/// radius, the tightest the lateral-acceleration limit allows at about 8 m/s).
+const BEND_STEP: f32 = 0.005;
+/// How much further the bent path must keep the road than the stopping distance, s of
+/// travel at the current speed.
+const BEND_LOOKAHEAD: f32 = 1.0;
 /// Tolerance of the limit checks for float rounding.
 const SLACK: f32 = 1e-3;
 
@@ -57,6 +68,9 @@ pub struct SafetyCage {
     /// Action scaling and knot timing.
     pub trajectory: TrajectoryConfig,
 }
+
+/// A stop the image demands: the distance to stop within, m, and the rule that demands it.
+type Stop = (f32, SafetyRule);
 
 /// How a trajectory was produced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -172,33 +186,45 @@ impl SafetyCage {
         let knots = Knots::from_action(&clamped, cfg);
         let mut plan = Plan::from_knots(&knots, v0, cfg);
         let mut traj = plan.sample();
+        // The knots `plan` was built from.
+        let mut kept = knots;
         report.blend = 1.0;
         let violated = self.limit_violations(&traj, v0);
         if !violated.is_empty() {
             report.flags.0 |= violated.0;
             let reference = knots.smoothed(v0, &self.limits, cfg);
             let candidate = |lambda: f32| {
-                let p = Plan::from_knots(&knots.blend(&reference, lambda), v0, cfg);
+                let k = knots.blend(&reference, lambda);
+                let p = Plan::from_knots(&k, v0, cfg);
                 let t = p.sample();
-                (p, t)
+                (k, p, t)
             };
-            let (p0, t0) = candidate(0.0);
+            let (k0, p0, t0) = candidate(0.0);
             if !self.limit_violations(&t0, v0).is_empty() {
                 return self.fallback(SafetyRule::LimitsUnsatisfiable, &obs.ego, report);
             }
             let (mut lo, mut hi) = (0.0f32, 1.0f32);
-            (plan, traj, report.blend) = (p0, t0, 0.0);
+            (kept, plan, traj, report.blend) = (k0, p0, t0, 0.0);
             for _ in 0..REPAIR_STEPS {
                 let mid = 0.5 * (lo + hi);
-                let (p, t) = candidate(mid);
+                let (k, p, t) = candidate(mid);
                 if self.limit_violations(&t, v0).is_empty() {
-                    (lo, plan, traj, report.blend) = (mid, p, t, mid);
+                    (lo, kept, plan, traj, report.blend) = (mid, k, p, t, mid);
                 } else {
                     hi = mid;
                 }
             }
         }
-        if let Some((distance, rule)) = self.stop_point(&traj, &obs.image, v0, obs.ego.accel) {
+        let mut stop = self.stop_point(&traj, &obs.image, v0, obs.ego.accel);
+        if let Some((_, SafetyRule::Corridor)) = stop
+            && let Some((p, t, s)) = self.bend_into_corridor(&kept, obs)
+        {
+            // The corridor rule acted by steering; a stop it still needs (an obstacle on the
+            // bent path, or the edge where no bend keeps the road) follows below.
+            report.flags.insert(SafetyRule::Corridor);
+            (plan, traj, stop) = (p, t, s);
+        }
+        if let Some((distance, rule)) = stop {
             report.flags.insert(rule);
             let l = &self.limits;
             let jerk = l.brake_jerk.min(l.max_jerk);
@@ -226,18 +252,99 @@ impl SafetyCage {
         (self.minimum_risk(ego), Outcome::MinimumRisk)
     }
 
-    /// Rules 4 and 5: the nearest stop the image demands along `traj`, as the distance to
-    /// stop within and the rule that demands it.
-    fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32, a0: f32) -> Option<(f32, SafetyRule)> {
+    /// Rule 4's steering: the smallest bend of `knots` (an arc of curvature added to the
+    /// path: the knot at distance x moves by κx²/2, for κ up to [`BEND_STEPS`] ×
+    /// [`BEND_STEP`], left before right at each size) whose path keeps every limit and the
+    /// car's body on the drivable area within stopping distance plus [`BEND_LOOKAHEAD`]; where
+    /// none does, the bend that leaves it least (fewest points off it), if that is fewer than
+    /// the unbent path leaves. Returns the bent plan with the stop the image still demands
+    /// along it (the road's edge included, where no bend keeps the road).
+    ///
+    /// Why bend rather than brake: a path that leaves the road is mostly one that turns too
+    /// little, after a lane change onto the outer lane of a bend, say. Braked along that path,
+    /// a car at a few metres per second with its heading ten degrees off the road's rolls off
+    /// the road before it stops; the bend that keeps the road keeps it on, and one that only
+    /// turns it away from the edge still buys the brakes room. Curvature steps rather than
+    /// fixed offsets: a slow car's path is short, and an offset of a fixed size at its end is
+    /// a bend no limit allows.
+    fn bend_into_corridor(&self, knots: &Knots, obs: &Observation) -> Option<(Plan, Trajectory, Option<Stop>)> {
+        let (v0, a0, cfg) = (obs.ego.speed.max(0.0), obs.ego.accel, &self.trajectory);
+        let along = Plan::knot_distances(knots, v0, cfg);
+        // A bend that only just keeps the edge beyond stopping distance lets the car creep up
+        // to it decision by decision: the bend must keep it further off.
+        let horizon = self.stopping_reach(v0, a0) + self.limits.stop_margin + v0 * BEND_LOOKAHEAD;
+        let unbent = Plan::from_knots(knots, v0, cfg).sample();
+        let mut fewest = self.points_off_road(&unbent, &obs.image, horizon);
+        let mut best = None;
+        for step in 1..=BEND_STEPS {
+            for side in [1.0f32, -1.0] {
+                let kappa = side * BEND_STEP * step as f32;
+                let mut bent = *knots;
+                for (lateral, x) in bent.lateral.iter_mut().zip(along) {
+                    *lateral += 0.5 * kappa * x * x;
+                }
+                let plan = Plan::from_knots(&bent, v0, cfg);
+                let traj = plan.sample();
+                if !self.limit_violations(&traj, v0).is_empty() {
+                    continue;
+                }
+                let off = self.points_off_road(&traj, &obs.image, horizon);
+                if off < fewest {
+                    (fewest, best) = (off, Some((plan, traj)));
+                    if off == 0 {
+                        break;
+                    }
+                }
+            }
+            if fewest == 0 {
+                break;
+            }
+        }
+        best.map(|(plan, traj)| {
+            let stop = self.stop_point(&traj, &obs.image, v0, a0);
+            (plan, traj, stop)
+        })
+    }
+
+    /// How many of `traj`'s points within arc length `horizon` put some of the car's body
+    /// (its centre or a side) off the drivable area.
+    fn points_off_road(&self, traj: &Trajectory, image: &SegmentationImage, horizon: f32) -> u32 {
+        let mut off = 0;
+        for p in traj.points.iter().filter(|p| p.arc_length <= horizon) {
+            off += u32::from(self.body_off_road(image, p));
+        }
+        off
+    }
+
+    /// Whether the car's body at trajectory point `p` (its centre and both sides) is off the
+    /// drivable area, as the image shows it.
+    fn body_off_road(&self, image: &SegmentationImage, p: &TrajectoryPoint) -> bool {
+        let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
+        let w = self.limits.half_width;
+        [(p.x, p.y), (p.x - s * w, p.y + c * w), (p.x + s * w, p.y - c * w)]
+            .into_iter()
+            .any(|(x, y)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle()))
+    }
+
+    /// The distance within which the car must see the road's edge to stop comfortably before
+    /// it: the braking distance with the ramp the jerk limit imposes, which at a low jerk limit
+    /// is most of it.
+    fn stopping_reach(&self, v0: f32, a0: f32) -> f32 {
         let l = &self.limits;
-        // Distance the car needs to stop comfortably — with the braking ramp the jerk limit
-        // imposes, which at a low jerk limit is most of it — and the distance it covers within
-        // the TTC threshold; an obstacle or the road's edge nearer than either makes the cage act.
         let jerk = l.brake_jerk.min(l.max_jerk);
         let ramped = BrakingProfile::new(v0, a0, l.comfort_decel.min(l.max_decel), jerk).stopping_distance();
-        let reach = (v0 * v0 / (2.0 * l.comfort_decel)).max(ramped);
+        (v0 * v0 / (2.0 * l.comfort_decel)).max(ramped)
+    }
+
+    /// Rules 4 and 5: the nearest stop the image demands along `traj`, as the distance to
+    /// stop within and the rule that demands it.
+    fn stop_point(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32, a0: f32) -> Option<Stop> {
+        let l = &self.limits;
+        // An obstacle or the road's edge nearer than the stopping distance, or than the distance
+        // the car covers within the TTC threshold, makes the cage act.
+        let reach = self.stopping_reach(v0, a0);
         let ttc_reach = v0 * l.min_ttc;
-        let mut best: Option<(f32, SafetyRule)> = None;
+        let mut best: Option<Stop> = None;
         for p in traj.points.iter() {
             let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
             // Obstacles: across the front bumper, plus the stop margin, where the car will be
@@ -249,8 +356,8 @@ impl SafetyCage {
                 }
                 break;
             }
-            let off_road = self.majority(image, p.x, p.y, |c| !c.is_drivable() && !c.is_obstacle());
-            if off_road {
+            // The car's body, not only its centre line, must stay on the road.
+            if self.body_off_road(image, p) {
                 if p.arc_length <= reach + l.stop_margin {
                     let d = (p.arc_length - l.stop_margin).max(0.0);
                     if best.is_none_or(|(b, _)| d < b) {

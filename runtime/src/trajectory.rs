@@ -145,18 +145,29 @@ pub struct Plan {
 impl Plan {
     /// The policy's plan through `knots`, starting at `ego_speed`.
     pub fn from_knots(knots: &Knots, ego_speed: f32, config: &TrajectoryConfig) -> Self {
-        let mut v = [0.0f32; SPEED_KNOTS];
-        v[0] = ego_speed.max(0.0);
-        for k in 0..KNOTS {
-            v[k + 1] = knots.speed[k].max(0.0);
-        }
-        let speed = MonotoneSpeed::new(config.knot_dt, v);
+        let speed = Self::speed_through(knots, ego_speed, config);
         let xy: [[f32; 2]; KNOTS] = core::array::from_fn(|k| [speed.distance_at_knot(k + 1), knots.lateral[k]]);
         Self {
             path: Path::Spline(SplinePath::through(&xy)),
             profile: SpeedProfile::Monotone(speed),
             point_dt: point_dt(config),
         }
+    }
+
+    /// How far along the path each knot of the plan [`Plan::from_knots`] makes lies, m.
+    pub fn knot_distances(knots: &Knots, ego_speed: f32, config: &TrajectoryConfig) -> [f32; KNOTS] {
+        let speed = Self::speed_through(knots, ego_speed, config);
+        core::array::from_fn(|k| speed.distance_at_knot(k + 1))
+    }
+
+    /// The speed profile through the knots' speeds from `ego_speed`.
+    fn speed_through(knots: &Knots, ego_speed: f32, config: &TrajectoryConfig) -> MonotoneSpeed {
+        let mut v = [0.0f32; SPEED_KNOTS];
+        v[0] = ego_speed.max(0.0);
+        for k in 0..KNOTS {
+            v[k + 1] = knots.speed[k].max(0.0);
+        }
+        MonotoneSpeed::new(config.knot_dt, v)
     }
 
     /// The 23 points.

@@ -17,11 +17,16 @@
 //! the plan's speed one point ahead, and the controller's verdict. (That is how the creep into
 //! obstacles after a stop was traced to the car controller, not the cage: every decision the
 //! cage planned a stop, and the car rolled on.)
+//!
+//! With `OFF_ROAD=1` it reports each exit from the road the same way, and each traced decision
+//! also shows the car's lane and lateral offset, the plan the network chose and every plan's
+//! score (a network of three plans: keep, change to the higher-index lane, to the lower).
 
 use egodrive_ppo::config::TrainConfig;
 use egodrive_ppo::eval::held_out_seeds;
-use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::weights::AlignedBytes;
+use egodrive_runtime::{Mode, Policy, Runtime, RuntimeConfig, Scratch};
+use egodrive_shared::dims::ACTION_DIM;
+use egodrive_shared::weights::{AlignedBytes, WeightFile};
 use egodrive_shared::{Command, SafetyRule};
 use egodrive_sim::{AgentStep, VecEnv, World};
 use std::collections::{BTreeMap, VecDeque};
@@ -38,6 +43,10 @@ struct Scene {
     speed: f32,
     accel: f32,
     lane_offset: f32,
+    lane: usize,
+    d: f32,
+    /// The car's heading minus the road's, rad (positive: towards the infield).
+    heading_error: f32,
     obstacle: Option<(String, f32, f32, f32)>,
     other_car: Option<(f32, f32)>,
 }
@@ -65,13 +74,16 @@ fn scene(world: &World, i: usize) -> Scene {
         speed: me.vehicle.speed,
         accel: me.vehicle.accel,
         lane_offset: me.frenet.d - track.lane_offset(lane),
+        lane,
+        d: me.frenet.d,
+        heading_error: egodrive_sim::track::wrap_angle(me.vehicle.pose.yaw - track.pose(me.frenet.s, me.frenet.d).yaw),
         obstacle,
         other_car,
     }
 }
 
 /// One decision of a traced car: its state, what the cage did, and what the controller did.
-fn decision(step: u32, scene: &Scene, cmd: &Command, outcome: &AgentStep) -> String {
+fn decision(step: u32, scene: &Scene, cmd: &Command, outcome: &AgentStep, plan: &str) -> String {
     let rules: Vec<String> = SafetyRule::ALL
         .iter()
         .filter(|r| cmd.safety.flags.contains(**r) && **r != SafetyRule::ActionClamped)
@@ -79,9 +91,13 @@ fn decision(step: u32, scene: &Scene, cmd: &Command, outcome: &AgentStep) -> Str
         .collect();
     let ahead = cmd.trajectory.points.get(1).map_or(f32::NAN, |p| p.speed);
     format!(
-        "t{step:4}: {:.3} m/s, {:+.3} m/s²; cage {} (stop in {:.2} m); plan {:.3} m/s one point ahead; {:?}",
+        "t{step:4}: {:.3} m/s, {:+.3} m/s², lane {} d {:+.2} m heading {:+.1}°{plan}; executed y [{}] m; cage {} (stop in {:.2} m); plan {:.3} m/s one point ahead; {:?}",
         scene.speed,
         scene.accel,
+        scene.lane,
+        scene.d,
+        scene.heading_error.to_degrees(),
+        cmd.trajectory.points.iter().step_by(4).map(|p| format!("{:+.1}", p.y)).collect::<Vec<_>>().join(" "),
         if rules.is_empty() { "-".to_string() } else { rules.join("+") },
         cmd.safety.stop_distance,
         ahead,
@@ -103,6 +119,11 @@ fn main() -> Result<(), Error> {
     let mut runtimes = (0..agents)
         .map(|_| Runtime::new(&weights, rt_cfg).map_err(|e| format!("{policy}: {e:?}")))
         .collect::<Result<Vec<_>, _>>()?;
+    let off_road = std::env::var("OFF_ROAD").is_ok_and(|v| v == "1");
+    // A second copy of the network, to read which plan it chose (the command carries only the
+    // chosen plan's knots).
+    let file = WeightFile::parse(&weights).map_err(|e| format!("{policy}: {e:?}"))?;
+    let (network, mut scratch) = (Policy::new(&file), Scratch::new());
     let trace: usize = std::env::var("TRACE").ok().map(|n| n.parse()).transpose()?.unwrap_or(0);
     let (mut episodes, mut by_what) = (0usize, BTreeMap::<String, [usize; 4]>::new());
     for seed in held_out_seeds(seeds.parse()?) {
@@ -122,22 +143,35 @@ fn main() -> Result<(), Error> {
                     still_at[i] = Some(step);
                 }
             }
+            let env_obs = if trace > 0 { env.observations().to_vec() } else { Vec::new() };
             for (i, s) in env.step(&commands)?.iter().enumerate() {
                 if done[i] {
                     continue;
                 }
                 if trace > 0 {
-                    let line = decision(step, &before[i], &commands[i], s);
+                    let obs = &env_obs[i];
+                    let fwd = network.forward(&obs.image, &obs.ego, &mut scratch);
+                    let lateral = cfg.sim.trajectory.lateral_range;
+                    let plan = if network.shape().plans > 1 {
+                        let ends: Vec<String> =
+                            fwd.plans.iter().map(|k| format!("{:+.1}", k[ACTION_DIM - 2] * lateral)).collect();
+                        let scores: Vec<String> = fwd.scores.iter().map(|v| format!("{v:+.2}")).collect();
+                        format!(", plan {} (scores {}, ends {} m)", fwd.plan, scores.join(" "), ends.join(" "))
+                    } else {
+                        format!(", ends {:+.1} m", fwd.mean[ACTION_DIM - 2] * lateral)
+                    };
+                    let line = decision(step, &before[i], &commands[i], s, &plan);
                     if recent[i].len() == trace {
                         recent[i].pop_front();
                     }
                     recent[i].push_back(line);
                 }
-                if s.collided {
+                if s.collided || (off_road && s.off_road) {
                     let b = &before[i];
                     let changing = b.lane_offset.abs() > 0.5;
                     let stood = still_at[i].is_some_and(|t| step - t < STOOD_WITHIN);
                     let what = match (&b.obstacle, &b.other_car) {
+                        _ if !s.collided => format!("off-road from lane {}", b.lane),
                         (Some((_, x, ..)), Some((y, _))) if y.abs() < x.abs() => "another car".to_string(),
                         (Some((kind, ..)), _) => kind.clone(),
                         (None, Some(_)) => "another car".to_string(),

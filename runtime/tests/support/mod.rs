@@ -90,6 +90,21 @@ pub fn road_scene(camera: &CameraModel, obstacle: Option<(f32, f32)>) -> Segment
     img
 }
 
+/// A road that ends `at` metres ahead, terrain across the whole view beyond: every path
+/// leaves the road within a moving car's stopping distance, so the corridor rule tries every
+/// bend before it brakes (the cage's slowest path).
+pub fn road_ending_scene(camera: &CameraModel, at: f32) -> SegmentationImage {
+    let mut img = road_scene(camera, None);
+    for row in 0..IMAGE_HEIGHT {
+        for col in 0..IMAGE_WIDTH {
+            if camera.ground_at_pixel(row, col).is_some_and(|(x, _)| x >= at) {
+                img.set(row, col, Class::Terrain);
+            }
+        }
+    }
+    img
+}
+
 /// An observation of `image` at time 1 s, driving at `speed`.
 pub fn observation(image: SegmentationImage, speed: f32) -> Observation {
     let ego = EgoState { speed, accel: 0.0, yaw_rate: 0.0, steering: 0.0, timestamp_ns: 1_000_000_000 };

@@ -1,0 +1,106 @@
+//! The corridor rule steers before it brakes: a plan that runs off the road's edge is bent
+//! back onto the road where a bend within the limits keeps it there, and braked before the
+//! edge only where none does.
+
+use egodrive_runtime::{Outcome, SafetyCage};
+use egodrive_shared::dims::{ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH};
+use egodrive_shared::{
+    CameraModel, Class, EgoState, Observation, SafetyLimits, SafetyReport, SafetyRule, SegmentationImage, Trajectory,
+    TrajectoryConfig,
+};
+
+const SPEED: f32 = 6.0;
+
+fn cage() -> SafetyCage {
+    SafetyCage {
+        limits: SafetyLimits::default(),
+        camera: CameraModel::default(),
+        trajectory: TrajectoryConfig::default(),
+    }
+}
+
+/// A frame of road between `right(x)` and `right(x) + 8` m (y to the left), terrain around.
+fn scene(right: impl Fn(f32) -> f32) -> SegmentationImage {
+    let camera = CameraModel::default();
+    let mut img = SegmentationImage::filled(Class::Sky);
+    for row in 0..IMAGE_HEIGHT {
+        for col in 0..IMAGE_WIDTH {
+            let Some((x, y)) = camera.ground_at_pixel(row, col) else { continue };
+            let edge = right(x);
+            let class = if y > edge && y < edge + 8.0 { Class::Road } else { Class::Terrain };
+            img.set(row, col, class);
+        }
+    }
+    img
+}
+
+fn observe(image: SegmentationImage) -> Observation {
+    let ego = EgoState { speed: SPEED, timestamp_ns: 1_000_000_000, ..Default::default() };
+    Observation::new(0, 1, 1_000_000_000, ego, image)
+}
+
+/// Straight ahead at a steady `SPEED`.
+fn straight() -> [f32; ACTION_DIM] {
+    let speed = 2.0 * SPEED / TrajectoryConfig::default().speed_range - 1.0;
+    core::array::from_fn(|i| if i % 2 == 0 { 0.0 } else { speed })
+}
+
+fn apply(image: SegmentationImage) -> (Trajectory, Outcome, SafetyReport) {
+    let mut report = SafetyReport::default();
+    let (traj, outcome) = cage().apply(&straight(), &observe(image), &mut report);
+    (traj, outcome, report)
+}
+
+/// The car heads 11° (0.2 rad) towards the road's right edge, 1.5 m to its right: straight on,
+/// it leaves the road 12 m ahead, as a car does whose plan turns too little on a bend.
+fn edge_ahead(x: f32) -> f32 {
+    -1.5 + 0.2 * x
+}
+
+#[test]
+fn a_path_off_the_road_is_bent_back_onto_it_without_braking() {
+    let (traj, outcome, report) = apply(scene(edge_ahead));
+    assert_eq!(outcome, Outcome::Intervened);
+    assert!(report.flags.contains(SafetyRule::Corridor), "flags {:b}", report.flags.0);
+    assert_eq!(report.stop_distance, 0.0, "bent, not braked");
+    assert!(cage().limit_violations(&traj, SPEED).is_empty());
+    let half_width = SafetyLimits::default().half_width;
+    for p in traj.points.iter().filter(|p| p.arc_length < 15.0) {
+        assert!(p.y > edge_ahead(p.x) + half_width, "{:.1} m ahead, {:+.2} m: off the road", p.x, p.y);
+    }
+    let last = traj.points[traj.points.len() - 1];
+    assert!((last.speed - SPEED).abs() < 0.1, "kept its speed: {last:?}");
+}
+
+#[test]
+fn a_straight_road_needs_no_bend() {
+    let (traj, outcome, report) = apply(scene(|_| -4.0));
+    assert_eq!(outcome, Outcome::Nominal, "flags {:b}", report.flags.0);
+    assert!(traj.points.iter().all(|p| p.y.abs() < 1e-4));
+}
+
+#[test]
+fn a_road_that_ends_is_braked_for() {
+    // Terrain across the whole view from 6 m on, inside the stopping distance: no bend keeps
+    // the road, so the car stops before its end.
+    let (traj, outcome, report) = apply(scene(|x| if x < 6.0 { -4.0 } else { 1e3 }));
+    assert_eq!(outcome, Outcome::Intervened);
+    assert!(report.flags.contains(SafetyRule::Corridor));
+    assert!(report.stop_distance > 0.0 && report.stop_distance < 6.0, "{}", report.stop_distance);
+    assert!(traj.points.iter().all(|p| p.y.abs() < 1e-4), "braked along its own path");
+    assert!(traj.points[traj.points.len() - 1].speed < 0.5);
+}
+
+#[test]
+fn where_no_bend_keeps_the_road_the_car_brakes_turning_away_from_the_edge() {
+    // Heading 27° at the edge 2 m to the right: the tightest bend the limits allow still
+    // crosses it, but later and less than the path straight on.
+    let (traj, outcome, report) = apply(scene(|x| -2.0 + 0.5 * x));
+    assert_eq!(outcome, Outcome::Intervened);
+    assert!(report.flags.contains(SafetyRule::Corridor));
+    assert!(report.stop_distance > 0.0, "braked");
+    assert!(cage().limit_violations(&traj, SPEED).is_empty());
+    let last = traj.points[traj.points.len() - 1];
+    assert!(last.speed < 0.5, "stopped: {last:?}");
+    assert!(last.y > 0.05, "turned away from the edge: {last:?}");
+}
