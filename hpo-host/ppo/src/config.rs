@@ -71,6 +71,13 @@ pub struct PpoConfig {
     /// them: an imitated actor comes with an untrained critic, whose value loss otherwise
     /// reaches the shared encoder and moves the actor with it.
     pub critic_warmup_updates: usize,
+    /// Subtracted from the learning reward of each decision in which the safety cage's
+    /// corridor rule acted (it bent the plan back onto the road or braked for the edge), as
+    /// shielded RL charges its shield's interventions. A policy trained through a cage that
+    /// steers otherwise learns to leave the steering at the road's edge to the cage (README,
+    /// "PPO leans on the cage that steers"). The episode returns reported, and the objective,
+    /// stay the simulator's reward. Default 0 (the paper's reward).
+    pub corridor_penalty: f32,
 }
 
 impl Default for PpoConfig {
@@ -94,6 +101,7 @@ impl Default for PpoConfig {
             learner_shards: 1,
             initial_log_std: None,
             critic_warmup_updates: 0,
+            corridor_penalty: 0.0,
         }
     }
 }
@@ -227,6 +235,9 @@ impl TrainConfig {
                     patience: 60,
                     beta: 1e-3,
                     noise_correlation: 0.9,
+                    // Measured on training seeds 1-3 (README, "PPO leans on the cage that
+                    // steers"): without it the policy leaves the road's edge to the cage.
+                    corridor_penalty: 0.1,
                     ..PpoConfig::default()
                 },
                 network: NetworkShape {
@@ -329,6 +340,9 @@ impl TrainConfig {
         if !(p.knot_noise_length >= 0.0 && p.knot_noise_length <= 100.0) {
             return bad("ppo.knot_noise_length", "must be in [0, 100] knots");
         }
+        if !(p.corridor_penalty >= 0.0 && p.corridor_penalty.is_finite()) {
+            return bad("ppo.corridor_penalty", "must be non-negative and finite");
+        }
         if p.learner_shards == 0 || p.learner_shards > p.batch_size {
             return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
         }
@@ -388,6 +402,9 @@ mod tests {
         let mut c = TrainConfig::preset(Preset::Quick);
         c.ppo.knot_noise_length = f32::NAN;
         assert_eq!(c.check().unwrap_err().key, "ppo.knot_noise_length");
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.ppo.corridor_penalty = -0.1;
+        assert_eq!(c.check().unwrap_err().key, "ppo.corridor_penalty");
         // PPO trains networks of one plan; a count the runtime cannot run is its own reason.
         for (plans, why) in [(3, "one plan"), (7, "1 to 3")] {
             let mut c = TrainConfig::preset(Preset::Quick);

@@ -13,7 +13,7 @@ use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
-use egodrive_shared::{Command, Observation};
+use egodrive_shared::{Command, Observation, SafetyFlags, SafetyRule};
 use egodrive_shared::{NetworkShape, WeightFile};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -180,6 +180,12 @@ pub fn ego_input(obs: &Observation, ego_inputs: usize) -> Vec<f32> {
 /// The imitation term's weight at `update`: 0 without imitation and during the critic
 /// warm-up, whose updates train the critic alone; the decay counts from the first update
 /// after it.
+/// The reward PPO learns from: the simulator's `reward`, less `corridor_penalty` where the
+/// cage's corridor rule acted on the command (`ppo.corridor_penalty`).
+fn learning_reward(reward: f32, safety: SafetyFlags, corridor_penalty: f32) -> f32 {
+    if safety.contains(SafetyRule::Corridor) { reward - corridor_penalty } else { reward }
+}
+
 fn imitation_weight(cfg: &TrainConfig, update: usize) -> f32 {
     let warmup = cfg.ppo.critic_warmup_updates;
     match &cfg.imitation {
@@ -356,7 +362,7 @@ pub fn train_with(
                     action: c.raw_action,
                     log_prob: c.log_prob,
                     value: c.value,
-                    reward: st.reward,
+                    reward: learning_reward(st.reward, cmd.safety.flags, p.corridor_penalty),
                     expert_action,
                 };
                 seg.push(i, step, boundary, next_value, &mut buffer);
@@ -457,4 +463,23 @@ pub fn train_with(
     }
     report.final_policy = policy_bytes;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_corridor_rule_is_charged() {
+        let mut corridor = SafetyFlags::NONE;
+        corridor.insert(SafetyRule::Corridor);
+        corridor.insert(SafetyRule::JerkLimit);
+        let mut obstacle = SafetyFlags::NONE;
+        obstacle.insert(SafetyRule::Obstacle);
+        assert_eq!(learning_reward(1.5, corridor, 0.25), 1.25);
+        assert_eq!(learning_reward(1.5, obstacle, 0.25), 1.5);
+        assert_eq!(learning_reward(1.5, SafetyFlags::NONE, 0.25), 1.5);
+        // No charge (the default) leaves the simulator's reward bit for bit.
+        assert_eq!(learning_reward(-0.0f32, corridor, 0.0).to_bits(), (-0.0f32).to_bits());
+    }
 }
