@@ -6,10 +6,12 @@
 //!    heading change; a violating plan is blended toward its smooth core, a constant-
 //!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
-//! 4. corridor — the car's body must stay on drivable pixels within stopping distance; a path
-//!    that leaves them is first bent back onto them (the smallest bend, of a bounded set, that
-//!    keeps the road and every limit); where no bend does, the car brakes before the edge along
-//!    the bend that leaves the road least;
+//! 4. corridor — the car's body must stay on drivable pixels within stopping distance (its
+//!    centre and sides at the reference point; a slow car's front bumper too, since the
+//!    camera does not see the ground under a slow car's path); a path that leaves them is
+//!    first bent back onto them (the smallest bend, of a bounded set, that keeps the road and
+//!    every limit); where no bend does, the car brakes before the edge along the bend that
+//!    leaves the road least;
 //! 5. obstacles — obstacle pixels across the front bumper along the path (the bumper line
 //!    swept pixel by pixel, so a bicycle one pixel wide counts), within stopping distance or
 //!    the TTC threshold, make the cage brake to stop before them;
@@ -217,7 +219,7 @@ impl SafetyCage {
         }
         let mut stop = self.stop_point(&traj, &obs.image, v0, obs.ego.accel);
         if let Some((_, SafetyRule::Corridor)) = stop
-            && let Some((p, t, s)) = self.bend_into_corridor(&kept, obs)
+            && let Some((p, t, s)) = self.bend_into_corridor(&kept, &traj, obs)
         {
             // The corridor rule acted by steering; a stop it still needs (an obstacle on the
             // bent path, or the edge where no bend keeps the road) follows below.
@@ -252,7 +254,7 @@ impl SafetyCage {
         (self.minimum_risk(ego), Outcome::MinimumRisk)
     }
 
-    /// Rule 4's steering: the smallest bend of `knots` (an arc of curvature added to the
+    /// Rule 4's steering: the smallest bend of `knots` (whose path is `unbent`; an arc of curvature added to the
     /// path: the knot at distance x moves by κx²/2, for κ up to [`BEND_STEPS`] ×
     /// [`BEND_STEP`], left before right at each size) whose path keeps every limit and the
     /// car's body on the drivable area within stopping distance plus [`BEND_LOOKAHEAD`]; where
@@ -267,14 +269,20 @@ impl SafetyCage {
     /// turns it away from the edge still buys the brakes room. Curvature steps rather than
     /// fixed offsets: a slow car's path is short, and an offset of a fixed size at its end is
     /// a bend no limit allows.
-    fn bend_into_corridor(&self, knots: &Knots, obs: &Observation) -> Option<(Plan, Trajectory, Option<Stop>)> {
+    fn bend_into_corridor(
+        &self,
+        knots: &Knots,
+        unbent: &Trajectory,
+        obs: &Observation,
+    ) -> Option<(Plan, Trajectory, Option<Stop>)> {
         let (v0, a0, cfg) = (obs.ego.speed.max(0.0), obs.ego.accel, &self.trajectory);
         let along = Plan::knot_distances(knots, v0, cfg);
         // A bend that only just keeps the edge beyond stopping distance lets the car creep up
         // to it decision by decision: the bend must keep it further off.
         let horizon = self.stopping_reach(v0, a0) + self.limits.stop_margin + v0 * BEND_LOOKAHEAD;
-        let unbent = Plan::from_knots(knots, v0, cfg).sample();
-        let mut fewest = self.points_off_road(&unbent, &obs.image, horizon);
+        // Every bend starts where the car is, so the bumper check is the same for all.
+        let front = self.checks_bumper(unbent, &obs.image, v0, a0);
+        let mut fewest = self.points_off_road(unbent, &obs.image, horizon, front);
         let mut best = None;
         for step in 1..=BEND_STEPS {
             for side in [1.0f32, -1.0] {
@@ -288,7 +296,7 @@ impl SafetyCage {
                 if !self.limit_violations(&traj, v0).is_empty() {
                     continue;
                 }
-                let off = self.points_off_road(&traj, &obs.image, horizon);
+                let off = self.points_off_road(&traj, &obs.image, horizon, front);
                 if off < fewest {
                     (fewest, best) = (off, Some((plan, traj)));
                     if off == 0 {
@@ -307,23 +315,58 @@ impl SafetyCage {
     }
 
     /// How many of `traj`'s points within arc length `horizon` put some of the car's body
-    /// (its centre or a side) off the drivable area.
-    fn points_off_road(&self, traj: &Trajectory, image: &SegmentationImage, horizon: f32) -> u32 {
+    /// off the drivable area (with `front`, its bumper too).
+    fn points_off_road(&self, traj: &Trajectory, image: &SegmentationImage, horizon: f32, front: bool) -> u32 {
         let mut off = 0;
         for p in traj.points.iter().filter(|p| p.arc_length <= horizon) {
-            off += u32::from(self.body_off_road(image, p));
+            off += u32::from(self.body_off_road(image, p, front));
         }
         off
     }
 
-    /// Whether the car's body at trajectory point `p` (its centre and both sides) is off the
-    /// drivable area, as the image shows it.
-    fn body_off_road(&self, image: &SegmentationImage, p: &TrajectoryPoint) -> bool {
+    /// Whether the car's body at trajectory point `p` is off the drivable area, as the image
+    /// shows it: its centre and both sides at the reference point and, with `front`, the
+    /// corners of its front bumper.
+    ///
+    /// Why the bumper: the reference point is the rear axle, and the camera's nearest visible
+    /// ground lies about 2 m ahead of it. A slow car's path is shorter than that, so its
+    /// reference points are never seen, and a car stopped half-way through a lane change,
+    /// heading at the edge, crept off the road unchecked. The bumper, 3.8 m ahead, is in view
+    /// even at a standstill, and it reaches the edge first.
+    fn body_off_road(&self, image: &SegmentationImage, p: &TrajectoryPoint, front: bool) -> bool {
         let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
         let w = self.limits.half_width;
-        [(p.x, p.y), (p.x - s * w, p.y + c * w), (p.x + s * w, p.y - c * w)]
-            .into_iter()
-            .any(|(x, y)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle()))
+        let off = |(x, y): (f32, f32)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle());
+        [(p.x, p.y), (p.x - s * w, p.y + c * w), (p.x + s * w, p.y - c * w)].into_iter().any(off)
+            || (front && self.bumper_corners(p).into_iter().any(off))
+    }
+
+    /// The corners of the front bumper of the car at trajectory point `p`.
+    fn bumper_corners(&self, p: &TrajectoryPoint) -> [(f32, f32); 2] {
+        let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
+        let (w, f) = (self.limits.half_width, self.limits.front_overhang);
+        let (x, y) = (p.x + c * f, p.y + s * f);
+        [(x - s * w, y + c * w), (x + s * w, y - c * w)]
+    }
+
+    /// Whether the corridor rule checks the front bumper along `traj`, for a car at speed `v0`
+    /// and acceleration `a0`: only where none of the rule's range (stopping distance plus
+    /// margin) is in view, a slow car's, and
+    /// only while the bumper is on the road where the path begins. One already over the edge
+    /// (the car's nose on the shoulder, its body on the road) would otherwise stop the car for
+    /// good, since only a car that moves can turn back. Where the range is in view, the
+    /// reference points the camera sees are what the rule has always checked (the bumper
+    /// there would make it act in about 1 % of a PPO policy's decisions that keep the road).
+    fn checks_bumper(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32, a0: f32) -> bool {
+        let range = self.stopping_reach(v0, a0) + self.limits.stop_margin;
+        let nearest_seen = self.camera.ground_at_pixel(IMAGE_HEIGHT - 1, IMAGE_WIDTH / 2).map_or(0.0, |(x, _)| x);
+        range < nearest_seen
+            && traj.points.first().is_none_or(|p| {
+                !self
+                    .bumper_corners(p)
+                    .into_iter()
+                    .any(|(x, y)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle()))
+            })
     }
 
     /// The distance within which the car must see the road's edge to stop comfortably before
@@ -344,6 +387,7 @@ impl SafetyCage {
         // the car covers within the TTC threshold, makes the cage act.
         let reach = self.stopping_reach(v0, a0);
         let ttc_reach = v0 * l.min_ttc;
+        let front = self.checks_bumper(traj, image, v0, a0);
         let mut best: Option<Stop> = None;
         for p in traj.points.iter() {
             let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
@@ -357,7 +401,7 @@ impl SafetyCage {
                 break;
             }
             // The car's body, not only its centre line, must stay on the road.
-            if self.body_off_road(image, p) {
+            if self.body_off_road(image, p, front) {
                 if p.arc_length <= reach + l.stop_margin {
                     let d = (p.arc_length - l.stop_margin).max(0.0);
                     if best.is_none_or(|(b, _)| d < b) {

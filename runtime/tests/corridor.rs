@@ -104,3 +104,46 @@ fn where_no_bend_keeps_the_road_the_car_brakes_turning_away_from_the_edge() {
     assert!(last.speed < 0.5, "stopped: {last:?}");
     assert!(last.y > 0.05, "turned away from the edge: {last:?}");
 }
+
+/// `SPEED`'s action at another steady speed.
+fn steady(speed: f32) -> [f32; ACTION_DIM] {
+    let knot = 2.0 * speed / TrajectoryConfig::default().speed_range - 1.0;
+    core::array::from_fn(|i| if i % 2 == 0 { 0.0 } else { knot })
+}
+
+/// A car creeping at 0.5 m/s, heading 15° (0.27 rad) at the road's right edge: its rear axle
+/// 2.2 m from the edge, its front bumper's right corner 0.27 m inside it. Its 3 s path (1.5 m)
+/// lies wholly in the ground nearer than the camera sees (about 2.1 m ahead of the rear axle),
+/// but the bumper would cross the edge about 1 m on.
+fn creeping_at_the_edge(x: f32) -> f32 {
+    -2.2 + 0.27 * x
+}
+
+#[test]
+fn a_creeping_car_stops_before_its_bumper_leaves_the_road() {
+    let (speed, limits) = (0.5, SafetyLimits::default());
+    let ego = EgoState { speed, timestamp_ns: 1_000_000_000, ..Default::default() };
+    let obs = Observation::new(0, 1, 1_000_000_000, ego, scene(creeping_at_the_edge));
+    let bumper_right = |p: &egodrive_shared::TrajectoryPoint| {
+        let (c, s) = (p.heading.cos(), p.heading.sin());
+        let (x, y) = (p.x + c * limits.front_overhang, p.y + s * limits.front_overhang);
+        (x + s * limits.half_width, y - c * limits.half_width)
+    };
+    // The hazard is real: the plan as the policy made it takes the bumper over the edge.
+    let mut report = SafetyReport::default();
+    let plan = SafetyCage { limits: SafetyLimits { half_width: 0.0, front_overhang: 0.0, ..limits }, ..cage() }
+        .apply(&steady(speed), &obs, &mut report)
+        .0;
+    let (x, y) = bumper_right(&plan.points[plan.points.len() - 1]);
+    assert!(y < creeping_at_the_edge(x), "the unchecked plan keeps the road: ({x:.2}, {y:.2})");
+
+    let mut report = SafetyReport::default();
+    let (traj, outcome) = cage().apply(&steady(speed), &obs, &mut report);
+    assert_eq!(outcome, Outcome::Intervened);
+    assert!(report.flags.contains(SafetyRule::Corridor), "flags {:b}", report.flags.0);
+    assert!(cage().limit_violations(&traj, speed).is_empty());
+    for p in traj.points.iter() {
+        let (x, y) = bumper_right(p);
+        assert!(y > creeping_at_the_edge(x), "bumper off the road at ({x:.2}, {y:.2}): {p:?}");
+    }
+}
