@@ -254,8 +254,8 @@ impl SafetyCage {
         (self.minimum_risk(ego), Outcome::MinimumRisk)
     }
 
-    /// Rule 4's steering: the smallest bend of `knots` (whose path is `unbent`; an arc of curvature added to the
-    /// path: the knot at distance x moves by κx²/2, for κ up to [`BEND_STEPS`] ×
+    /// Rule 4's steering: the smallest bend of `knots` (whose path is `unbent`; an arc of
+    /// curvature added to the path: the knot at distance x moves by κx²/2, for κ up to [`BEND_STEPS`] ×
     /// [`BEND_STEP`], left before right at each size) whose path keeps every limit and the
     /// car's body on the drivable area within stopping distance plus [`BEND_LOOKAHEAD`]; where
     /// none does, the bend that leaves it least (fewest points off it), if that is fewer than
@@ -336,23 +336,28 @@ impl SafetyCage {
     fn body_off_road(&self, image: &SegmentationImage, p: &TrajectoryPoint, front: bool) -> bool {
         let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
         let w = self.limits.half_width;
-        let off = |(x, y): (f32, f32)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle());
+        let off = |(x, y): (f32, f32)| self.off_road_at(image, x, y);
         [(p.x, p.y), (p.x - s * w, p.y + c * w), (p.x + s * w, p.y - c * w)].into_iter().any(off)
-            || (front && self.bumper_corners(p).into_iter().any(off))
+            || (front && self.bumper_corners(p, (c, s)).into_iter().any(off))
     }
 
-    /// The corners of the front bumper of the car at trajectory point `p`.
-    fn bumper_corners(&self, p: &TrajectoryPoint) -> [(f32, f32); 2] {
-        let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
-        let (w, f) = (self.limits.half_width, self.limits.front_overhang);
+    /// Whether the ground point (x, y) is off the drivable area (an obstacle is not: rule 5's).
+    fn off_road_at(&self, image: &SegmentationImage, x: f32, y: f32) -> bool {
+        self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle())
+    }
+
+    /// The corners of the front bumper of the car at trajectory point `p`, whose heading has
+    /// cosine and sine `heading`.
+    fn bumper_corners(&self, p: &TrajectoryPoint, heading: (f32, f32)) -> [(f32, f32); 2] {
+        let ((c, s), w, f) = (heading, self.limits.half_width, self.limits.front_overhang);
         let (x, y) = (p.x + c * f, p.y + s * f);
         [(x - s * w, y + c * w), (x + s * w, y - c * w)]
     }
 
     /// Whether the corridor rule checks the front bumper along `traj`, for a car at speed `v0`
     /// and acceleration `a0`: only where none of the rule's range (stopping distance plus
-    /// margin) is in view, a slow car's, and
-    /// only while the bumper is on the road where the path begins. One already over the edge
+    /// margin) is in view, a slow car's, and only while the bumper is on the road where the
+    /// path begins. One already over the edge
     /// (the car's nose on the shoulder, its body on the road) would otherwise stop the car for
     /// good, since only a car that moves can turn back. Where the range is in view, the
     /// reference points the camera sees are what the rule has always checked (the bumper
@@ -362,10 +367,8 @@ impl SafetyCage {
         let nearest_seen = self.camera.ground_at_pixel(IMAGE_HEIGHT - 1, IMAGE_WIDTH / 2).map_or(0.0, |(x, _)| x);
         range < nearest_seen
             && traj.points.first().is_none_or(|p| {
-                !self
-                    .bumper_corners(p)
-                    .into_iter()
-                    .any(|(x, y)| self.majority(image, x, y, |class| !class.is_drivable() && !class.is_obstacle()))
+                let heading = (libm::cosf(p.heading), libm::sinf(p.heading));
+                !self.bumper_corners(p, heading).into_iter().any(|(x, y)| self.off_road_at(image, x, y))
             })
     }
 
