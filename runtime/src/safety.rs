@@ -7,8 +7,8 @@
 //!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
 //! 4. corridor — the car's body must stay on drivable pixels within stopping distance (its
-//!    centre and sides at the reference point; a slow car's front bumper too, since the
-//!    camera does not see the ground under a slow car's path); a path that leaves them is
+//!    centre and sides at the reference point, the rear axle, and its front bumper's corners,
+//!    which reach the edge first and are in view even at a standstill); a path that leaves them is
 //!    first bent back onto them (the smallest bend, of a bounded set, that keeps the road and
 //!    every limit); where no bend does, the car brakes before the edge along the bend that
 //!    leaves the road least;
@@ -281,7 +281,7 @@ impl SafetyCage {
         // to it decision by decision: the bend must keep it further off.
         let horizon = self.stopping_reach(v0, a0) + self.limits.stop_margin + v0 * BEND_LOOKAHEAD;
         // Every bend starts where the car is, so the bumper check is the same for all.
-        let front = self.checks_bumper(unbent, &obs.image, v0, a0);
+        let front = self.checks_bumper(unbent, &obs.image);
         let mut fewest = self.points_off_road(unbent, &obs.image, horizon, front);
         let mut best = None;
         for step in 1..=BEND_STEPS {
@@ -332,7 +332,7 @@ impl SafetyCage {
     /// ground lies about 2 m ahead of it. A slow car's path is shorter than that, so its
     /// reference points are never seen, and a car stopped half-way through a lane change,
     /// heading at the edge, crept off the road unchecked. The bumper, 3.8 m ahead, is in view
-    /// even at a standstill, and it reaches the edge first.
+    /// even at a standstill, and at any speed it reaches the edge first.
     fn body_off_road(&self, image: &SegmentationImage, p: &TrajectoryPoint, front: bool) -> bool {
         let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
         let w = self.limits.half_width;
@@ -354,22 +354,20 @@ impl SafetyCage {
         [(x - s * w, y + c * w), (x + s * w, y - c * w)]
     }
 
-    /// Whether the corridor rule checks the front bumper along `traj`, for a car at speed `v0`
-    /// and acceleration `a0`: only where none of the rule's range (stopping distance plus
-    /// margin) is in view, a slow car's, and only while the bumper is on the road where the
-    /// path begins. One already over the edge
-    /// (the car's nose on the shoulder, its body on the road) would otherwise stop the car for
-    /// good, since only a car that moves can turn back. Where the range is in view, the
-    /// reference points the camera sees are what the rule has always checked (the bumper
-    /// there would make it act in about 1 % of a PPO policy's decisions that keep the road).
-    fn checks_bumper(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32, a0: f32) -> bool {
-        let range = self.stopping_reach(v0, a0) + self.limits.stop_margin;
-        let nearest_seen = self.camera.ground_at_pixel(IMAGE_HEIGHT - 1, IMAGE_WIDTH / 2).map_or(0.0, |(x, _)| x);
-        range < nearest_seen
-            && traj.points.first().is_none_or(|p| {
-                let heading = (libm::cosf(p.heading), libm::sinf(p.heading));
-                !self.bumper_corners(p, heading).into_iter().any(|(x, y)| self.off_road_at(image, x, y))
-            })
+    /// Whether the corridor rule checks the front bumper along `traj`: while the bumper is on
+    /// the road where the path begins. One already over the edge (the car's nose on the
+    /// shoulder, its body on the road) would otherwise stop the car for good, since only a car
+    /// that moves can turn back; its reference points are still checked.
+    ///
+    /// Until 2026-12-24 the bumper was checked only for a car whose whole range (stopping
+    /// distance plus margin) was out of the camera's view, below about 0.6 m/s; creeps at
+    /// 0.4–0.9 m/s still left the road, and checking it at every speed drove the three-plan
+    /// network to 45 % laps against 41.5 % (docs/lap-target.md, "A slow car's bumper").
+    fn checks_bumper(&self, traj: &Trajectory, image: &SegmentationImage) -> bool {
+        traj.points.first().is_none_or(|p| {
+            let heading = (libm::cosf(p.heading), libm::sinf(p.heading));
+            !self.bumper_corners(p, heading).into_iter().any(|(x, y)| self.off_road_at(image, x, y))
+        })
     }
 
     /// The distance within which the car must see the road's edge to stop comfortably before
@@ -390,7 +388,7 @@ impl SafetyCage {
         // the car covers within the TTC threshold, makes the cage act.
         let reach = self.stopping_reach(v0, a0);
         let ttc_reach = v0 * l.min_ttc;
-        let front = self.checks_bumper(traj, image, v0, a0);
+        let front = self.checks_bumper(traj, image);
         let mut best: Option<Stop> = None;
         for p in traj.points.iter() {
             let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));

@@ -111,17 +111,18 @@ fn steady(speed: f32) -> [f32; ACTION_DIM] {
     core::array::from_fn(|i| if i % 2 == 0 { 0.0 } else { knot })
 }
 
-/// A car creeping at 0.5 m/s, heading 15° (0.27 rad) at the road's right edge: its rear axle
-/// 2.2 m from the edge, its front bumper's right corner 0.27 m inside it. Its 3 s path (1.5 m)
-/// lies wholly in the ground nearer than the camera sees (about 2.1 m ahead of the rear axle),
-/// but the bumper would cross the edge about 1 m on.
+/// A car heading 15° (0.27 rad) at the road's right edge: its rear axle 2.2 m from the edge,
+/// its front bumper's right corner 0.27 m inside it. At a creep its path's reference points lie
+/// in the ground nearer than the camera sees (about 2.1 m ahead of the rear axle), or only just
+/// beyond it, but the bumper would cross the edge about 1 m on.
 fn creeping_at_the_edge(x: f32) -> f32 {
     -2.2 + 0.27 * x
 }
 
-#[test]
-fn a_creeping_car_stops_before_its_bumper_leaves_the_road() {
-    let (speed, limits) = (0.5, SafetyLimits::default());
+/// The car of `creeping_at_the_edge` at a steady `speed`: the plan as the policy made it takes
+/// the bumper over the edge, and the cage's keeps it on the road.
+fn stops_before_its_bumper_leaves_the_road(speed: f32) {
+    let limits = SafetyLimits::default();
     let ego = EgoState { speed, timestamp_ns: 1_000_000_000, ..Default::default() };
     let obs = Observation::new(0, 1, 1_000_000_000, ego, scene(creeping_at_the_edge));
     let bumper_right = |p: &egodrive_shared::TrajectoryPoint| {
@@ -135,15 +136,31 @@ fn a_creeping_car_stops_before_its_bumper_leaves_the_road() {
         .apply(&steady(speed), &obs, &mut report)
         .0;
     let (x, y) = bumper_right(&plan.points[plan.points.len() - 1]);
-    assert!(y < creeping_at_the_edge(x), "the unchecked plan keeps the road: ({x:.2}, {y:.2})");
+    assert!(y < creeping_at_the_edge(x), "{speed} m/s: the unchecked plan keeps the road: ({x:.2}, {y:.2})");
 
     let mut report = SafetyReport::default();
     let (traj, outcome) = cage().apply(&steady(speed), &obs, &mut report);
-    assert_eq!(outcome, Outcome::Intervened);
-    assert!(report.flags.contains(SafetyRule::Corridor), "flags {:b}", report.flags.0);
+    assert_eq!(outcome, Outcome::Intervened, "{speed} m/s");
+    assert!(report.flags.contains(SafetyRule::Corridor), "{speed} m/s: flags {:b}", report.flags.0);
     assert!(cage().limit_violations(&traj, speed).is_empty());
     for p in traj.points.iter() {
         let (x, y) = bumper_right(p);
-        assert!(y > creeping_at_the_edge(x), "bumper off the road at ({x:.2}, {y:.2}): {p:?}");
+        assert!(y > creeping_at_the_edge(x), "{speed} m/s: bumper off the road at ({x:.2}, {y:.2}): {p:?}");
+    }
+}
+
+#[test]
+fn a_creeping_car_stops_before_its_bumper_leaves_the_road() {
+    // 0.5 m/s: the path's 1.5 m is all out of view.
+    stops_before_its_bumper_leaves_the_road(0.5);
+}
+
+#[test]
+fn a_slow_car_keeps_its_bumper_on_the_road_where_it_sees_its_path() {
+    // 0.9 and 1.5 m/s: the rule's range (stopping distance plus margin) reaches into view, yet
+    // the reference points there are still on the road; before 2026-12-24 the bumper was not
+    // checked at these speeds, and such creeps left the road (docs/lap-target.md).
+    for speed in [0.9, 1.5] {
+        stops_before_its_bumper_leaves_the_road(speed);
     }
 }
