@@ -32,6 +32,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t.elapsed().as_secs_f32()
         )
     })?;
-    println!("best mean return {:.2} at update {}", report.best_return, report.best_update);
+    println!("best objective {:.2} at update {}", report.best_return, report.best_update);
     Ok(())
 }

@@ -33,9 +33,17 @@ pub struct PpoConfig {
     pub epsilon: f64,
     /// Updates of a full run (paper: 300). Default 300.
     pub max_updates: usize,
-    /// Stop when the best mean episode return has not improved for this many updates
-    /// (paper: about 50). Default 50.
+    /// Stop when the objective has not improved for this many updates (paper: about 50).
+    /// Default 50.
     pub patience: usize,
+    /// Episodes the objective pools: the mean return of the most recent episodes, those of
+    /// the latest updates back until at least this many are counted (all there are, early
+    /// on). The objective picks `best.policy`, drives the early stop and is a study trial's
+    /// value. Why not one update's mean: the quick preset ends 6–11 episodes an update, and
+    /// the best of 120 such means is mostly a fluke (seed 1 of 2026-12-24 stopped early on a
+    /// best of 189.3 between updates of 103.6 and 110.8). 1 is one update's mean, as before.
+    /// Default 50 (ML-Agents' reported mean pools a summary period's episodes likewise).
+    pub objective_episodes: usize,
     /// Per-dimension (ML-Agents) or joint (CleanRL/SB3) probability ratio.
     pub ratio: RatioMode,
     /// Adam's ε. Default 1e-8 (PyTorch/ML-Agents; burn's own default is 1e-5).
@@ -94,6 +102,7 @@ impl Default for PpoConfig {
             epsilon: 0.2,
             max_updates: 300,
             patience: 50,
+            objective_episodes: 50,
             ratio: RatioMode::PerDimension,
             adam_epsilon: 1e-8,
             noise_correlation: 0.0,
@@ -330,6 +339,9 @@ impl TrainConfig {
         }
         if p.max_updates == 0 {
             return bad("ppo.max_updates", "must be at least 1");
+        }
+        if p.objective_episodes == 0 {
+            return bad("ppo.objective_episodes", "must be at least 1");
         }
         if !(p.adam_epsilon > 0.0) {
             return bad("ppo.adam_epsilon", "must be positive");

@@ -50,7 +50,8 @@ impl MetricsLog {
     }
 }
 
-/// Draws mean episode return (± std) against environment steps.
+/// Draws mean episode return (± std) against environment steps, and the objective (the mean
+/// return of the most recent episodes, which picks `best.policy`).
 pub fn learning_curve_svg(metrics: &[UpdateMetrics], title: &str, path: &Path) -> Result<(), MetricsError> {
     let perr = |e: String| MetricsError::Plot { path: path.display().to_string(), reason: e };
     let pts: Vec<(f64, f64, f64)> = metrics
@@ -80,6 +81,24 @@ pub fn learning_curve_svg(metrics: &[UpdateMetrics], title: &str, path: &Path) -
     chart.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.15)))).map_err(|e| perr(e.to_string()))?;
     chart
         .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), BLUE.stroke_width(2)))
+        .map_err(|e| perr(e.to_string()))?
+        .label("mean return of the update's episodes (± std)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLUE.stroke_width(2)));
+    let objective: Vec<(f64, f64)> =
+        metrics.iter().filter(|m| m.objective.is_finite()).map(|m| (m.env_steps as f64, m.objective as f64)).collect();
+    if !objective.is_empty() {
+        chart
+            .draw_series(LineSeries::new(objective, RED.stroke_width(2)))
+            .map_err(|e| perr(e.to_string()))?
+            .label("objective: mean return of the latest episodes")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], RED.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
         .map_err(|e| perr(e.to_string()))?;
     root.present().map_err(|e| perr(e.to_string()))?;
     Ok(())

@@ -134,7 +134,10 @@ pub fn train_to_dir_with(
     let mut side_error = None;
     let report = train_with(cfg, rollout, checkpoint, |m, c| {
         bar.set_position(m.update as u64 + 1);
-        bar.set_message(format!("return {:.1} | {:.0} steps/s", m.mean_return, m.steps_per_second));
+        bar.set_message(format!(
+            "return {:.1} | objective {:.1} | {:.0} steps/s",
+            m.mean_return, m.objective, m.steps_per_second
+        ));
         let saved = log.append(m).map_err(RunError::from).and_then(|()| {
             let bytes = postcard::to_allocvec(c)
                 .map_err(|e| RunError::Resume { path: files.checkpoint.clone(), reason: e.to_string() })?;

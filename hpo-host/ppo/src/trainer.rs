@@ -76,11 +76,13 @@ pub enum TrainError {
 pub struct TrainReport {
     /// One row per update.
     pub metrics: Vec<UpdateMetrics>,
-    /// Best mean episode return of an update (the study's objective, as in the paper).
+    /// Best objective: the mean return of the most recent `ppo.objective_episodes` episodes
+    /// (the study's objective: the paper's best mean episode return, pooled over updates).
     pub best_return: f32,
     /// The update that reached it.
     pub best_update: usize,
-    /// The weight file of the policy that collected that update's episodes.
+    /// The weight file of the policy that collected that update's episodes (the newest of
+    /// the pooled ones).
     pub best_policy: Vec<u8>,
     /// The weight file after the last update.
     pub final_policy: Vec<u8>,
@@ -103,7 +105,7 @@ pub struct Checkpoint {
     pub env_steps: u64,
     /// Updates since the best return last improved.
     pub since_best: usize,
-    /// Best mean return so far.
+    /// Best objective so far.
     pub best_return: f32,
     /// The update that reached it.
     pub best_update: usize,
@@ -153,6 +155,33 @@ pub struct UpdateMetrics {
     /// The imitation term's weight in this update.
     #[serde(default)]
     pub imitation_weight: f32,
+    /// The objective after this update: the mean return of the most recent
+    /// `ppo.objective_episodes` episodes ([`recent_return`]); NaN in rows written before it was.
+    #[serde(default = "not_measured")]
+    pub objective: f32,
+}
+
+fn not_measured() -> f32 {
+    f32::NAN
+}
+
+/// The mean return of the most recent episodes in `metrics`: those of the latest updates, back
+/// until at least `episodes` are pooled (all of them when fewer ended). NaN when none ended.
+///
+/// Pooled from each update's mean and episode count, so a resumed run, whose checkpoint holds
+/// the metrics, continues the same objective.
+pub fn recent_return(metrics: &[UpdateMetrics], episodes: usize) -> f32 {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for m in metrics.iter().rev() {
+        if count >= episodes {
+            break;
+        }
+        if m.episodes > 0 && m.mean_return.is_finite() {
+            sum += f64::from(m.mean_return) * m.episodes as f64;
+            count += m.episodes;
+        }
+    }
+    if count == 0 { f32::NAN } else { (sum / count as f64) as f32 }
 }
 
 /// CHW bytes of the network input (nearest-neighbour downsampling, like the runtime).
@@ -433,11 +462,16 @@ pub fn train_with(
             steps_per_second: buffer.len() as f32 / started.elapsed().as_secs_f32(),
             imitation_loss: il,
             imitation_weight: settings.imitation_weight,
+            objective: f32::NAN,
         };
-        log::info!("update {update}: mean return {mr:.2} over {} episodes", returns.len());
         report.metrics.push(m);
-        if mr.is_finite() && mr > report.best_return {
-            (report.best_return, report.best_update, report.best_policy) = (mr, update, policy_bytes);
+        let objective = recent_return(&report.metrics, p.objective_episodes);
+        if let Some(last) = report.metrics.last_mut() {
+            last.objective = objective;
+        }
+        log::info!("update {update}: mean return {mr:.2} over {} episodes, objective {objective:.2}", returns.len());
+        if objective.is_finite() && objective > report.best_return {
+            (report.best_return, report.best_update, report.best_policy) = (objective, update, policy_bytes);
             since_best = 0;
         } else {
             since_best += 1;
@@ -468,6 +502,38 @@ pub fn train_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Rows of (mean return, episodes), one per update.
+    fn rows(updates: &[(f32, usize)]) -> Vec<UpdateMetrics> {
+        updates
+            .iter()
+            .enumerate()
+            .map(|(update, &(mean_return, episodes))| UpdateMetrics {
+                update,
+                mean_return,
+                episodes,
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_objective_pools_the_latest_updates_episodes() {
+        let m = rows(&[(10.0, 2), (100.0, 1), (f32::NAN, 0), (40.0, 4)]);
+        // One episode: the last update's mean, as the paper's per-update objective.
+        assert_eq!(recent_return(&m, 1), 40.0);
+        // Five: back over the update with no episode to the one of 100: (4·40 + 100) / 5.
+        assert_eq!(recent_return(&m, 5), 52.0);
+        // More than ended: all of them, (2·10 + 100 + 4·40) / 7.
+        assert_eq!(recent_return(&m, 50), 40.0);
+        // A fluke update of 6 episodes moves the objective by a fifth of its excess, not all.
+        let fluke = rows(&[(100.0, 10), (100.0, 10), (190.0, 6), (105.0, 10)]);
+        let pooled = recent_return(&fluke, 25);
+        assert!((pooled - (1050.0 + 1140.0 + 1000.0) / 26.0).abs() < 1e-4, "{pooled}");
+        assert!(pooled < 123.0);
+        assert!(recent_return(&rows(&[(f32::NAN, 0)]), 50).is_nan());
+        assert!(recent_return(&[], 50).is_nan());
+    }
 
     #[test]
     fn only_the_corridor_rule_is_charged() {

@@ -539,7 +539,8 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
         println!("{}", serde_json::to_string(&TrialOutput { value: report.best_return as f64, curve })?);
     } else {
         println!(
-            "best mean return {:.2} at update {} ({} updates{}); files in {}",
+            "best objective (mean return of the latest {} episodes) {:.2} at update {} ({} updates{}); files in {}",
+            cfg.ppo.objective_episodes,
             report.best_return,
             report.best_update,
             report.metrics.len(),
