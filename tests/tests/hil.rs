@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use egodrive_ipc::payload::{COMMAND_WATCHDOG, STEP_MISSED};
@@ -12,54 +11,9 @@ use egodrive_shared::{NetworkShape, SafetyRule};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-/// The folder of the binaries, built once per test run (a no-op when fresh).
-fn bin_dir() -> &'static PathBuf {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable");
-        let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
-        // Built already and newer than their sources (scripts/test.sh builds them first)? Then
-        // use them as they are: a nested cargo would wait for the lock of any build running
-        // beside the tests.
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        if !binaries_stale(&dir, &root) && std::env::var_os("EGODRIVE_REBUILD").is_none() {
-            return dir;
-        }
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "-p", "egodrive-sim", "-p", "egodrive-node", "--bins"]);
-        if dir.ends_with("release") {
-            cmd.arg("--release");
-        }
-        assert!(cmd.status().expect("cargo build").success(), "building the binaries failed");
-        dir
-    })
-}
-
-/// Whether a source of the binaries' crates (`src/`, `Cargo.toml`, the lock file) under the
-/// workspace `root` is newer than either binary in `dir`, or a binary is missing: reusing them
-/// then would pit an old runtime against the new one after an edit.
-fn binaries_stale(dir: &std::path::Path, root: &std::path::Path) -> bool {
-    let built = ["egodrive-sim", "egodrive-node"]
-        .iter()
-        .map(|b| dir.join(b).metadata().and_then(|m| m.modified()).ok())
-        .collect::<Option<Vec<_>>>()
-        .and_then(|t| t.into_iter().min());
-    let Some(built) = built else { return true };
-    let mut pending = vec![root.join("Cargo.lock")];
-    for krate in ["runtime", "shared", "sim-host", "node", "ipc"] {
-        pending.push(root.join(krate).join("Cargo.toml"));
-        pending.push(root.join(krate).join("src"));
-    }
-    while let Some(p) = pending.pop() {
-        let Ok(meta) = p.metadata() else { continue };
-        if meta.is_dir() {
-            pending.extend(std::fs::read_dir(&p).into_iter().flatten().flatten().map(|e| e.path()));
-        } else if meta.modified().is_ok_and(|m| m > built) {
-            return true;
-        }
-    }
-    false
-}
+#[path = "../support/spawned_binaries.rs"]
+mod spawned_binaries;
+use spawned_binaries::bin_dir;
 
 /// A child process killed (SIGKILL) when dropped.
 struct Proc(Child);
