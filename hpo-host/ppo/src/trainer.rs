@@ -526,7 +526,7 @@ mod tests {
         assert_eq!(recent_return(&m, 5), 52.0);
         // More than ended: all of them, (2·10 + 100 + 4·40) / 7.
         assert_eq!(recent_return(&m, 50), 40.0);
-        // A fluke update of 6 episodes moves the objective by a fifth of its excess, not all.
+        // A fluke update of 6 episodes moves the objective by about a quarter of its excess.
         let fluke = rows(&[(100.0, 10), (100.0, 10), (190.0, 6), (105.0, 10)]);
         let pooled = recent_return(&fluke, 25);
         assert!((pooled - (1050.0 + 1140.0 + 1000.0) / 26.0).abs() < 1e-4, "{pooled}");
