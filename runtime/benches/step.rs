@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::{CameraModel, Command, NetworkShape};
+use egodrive_shared::{CameraModel, Command, NetworkShape, SafetyRule};
 use support::*;
 
 fn scenes() -> Vec<egodrive_shared::Observation> {
@@ -47,6 +47,21 @@ fn bench_step(c: &mut Criterion) {
             b.iter(|| {
                 let noise: [f32; 12] = core::array::from_fn(|_| rng.unit());
                 black_box(rt.step(black_box(&ending), Mode::Sampled(noise), ending.header.timestamp_ns, &mut cmd))
+            })
+        });
+        // A network of three plans whose lane is blocked 10 m ahead: the plan it chooses stops,
+        // so the runtime puts its other plans through the cage too (the most work a step of
+        // such a network does).
+        let plans3 = random_policy(&NetworkShape { plans: 3, ..shape }, 11);
+        let mut rt3 = Runtime::new(&plans3, RuntimeConfig::default()).unwrap();
+        let blocked = observation(road_scene(&CameraModel::default(), Some((10.0, 0.0))), 8.0);
+        rt3.step(&blocked, Mode::Deterministic, blocked.header.timestamp_ns, &mut cmd);
+        let acted: Vec<_> = SafetyRule::ALL.iter().filter(|r| cmd.safety.flags.contains(**r)).collect();
+        println!("step/{name}/three_plans_blocked: the deterministic step's rules {acted:?}");
+        c.bench_function(&format!("step/{name}/three_plans_blocked"), |b| {
+            b.iter(|| {
+                let noise: [f32; 12] = core::array::from_fn(|_| rng.unit());
+                black_box(rt3.step(black_box(&blocked), Mode::Sampled(noise), blocked.header.timestamp_ns, &mut cmd))
             })
         });
         // Percentiles: criterion reports the mean, the ECU engineer needs the tail.

@@ -1,12 +1,12 @@
 //! [`Runtime`]: weights validated once at load, then an infallible `step`.
 
-use egodrive_shared::dims::ACTION_DIM;
+use egodrive_shared::dims::{ACTION_DIM, MAX_PLANS};
 use egodrive_shared::{
     CameraModel, Command, CommandHeader, MESSAGE_VERSION, Observation, PolicyOutput, SafetyLimits, SafetyReport,
-    TrajectoryConfig, WeightError, WeightFile,
+    SafetyRule, Trajectory, TrajectoryConfig, WeightError, WeightFile,
 };
 
-use crate::policy::{Policy, Scratch};
+use crate::policy::{Forward, Policy, Scratch};
 use crate::safety::{Outcome, SafetyCage};
 
 /// ½·ln(2π), the Gaussian log-density's constant.
@@ -165,7 +165,17 @@ impl<'w> Runtime<'w> {
             *raw = mean + libm::expf(log_std) * eps;
             *lp = -0.5 * eps * eps - log_std - HALF_LN_TAU;
         }
-        let (traj, outcome) = self.cage.apply(&p.raw_action, obs, &mut cmd.safety);
+        let (mut traj, mut outcome) = self.cage.apply(&p.raw_action, obs, &mut cmd.safety);
+        if outcome != Outcome::MinimumRisk
+            && cmd.safety.flags.contains(SafetyRule::Obstacle)
+            && let Some((knots, raw, (t, _, mut report))) = self.around_obstacle(&fwd, &noise, obs)
+        {
+            p.mean = knots;
+            p.raw_action = raw;
+            report.flags.insert(SafetyRule::OtherPlan);
+            cmd.safety = report;
+            (traj, outcome) = (t, Outcome::Intervened);
+        }
         cmd.trajectory = traj;
         match outcome {
             Outcome::Nominal => Status::Nominal,
@@ -173,4 +183,58 @@ impl<'w> Runtime<'w> {
             Outcome::MinimumRisk => Status::MinimumRisk,
         }
     }
+}
+
+impl Runtime<'_> {
+    /// For a network of several plans whose chosen plan stops for an obstacle: the
+    /// best-scoring other plan that needs neither a stop nor a bend and leaves room for the
+    /// obstacles in view to move on ([`SafetyCage::leaves_room`]), as its knots, its action
+    /// and what the cage made of it. None for a network of one plan, or where no other plan
+    /// is clean.
+    ///
+    /// Why only then: holding the network's own lane changes to that room as well halved
+    /// the laps (docs/lap-target.md, "The runtime drives around"), and a plan that is not
+    /// blocked needs no second opinion.
+    fn around_obstacle(&self, fwd: &Forward, noise: &[f32; ACTION_DIM], obs: &Observation) -> Option<Swap> {
+        let plans = (self.policy.shape().plans as usize).min(MAX_PLANS);
+        if plans < 2 {
+            return None;
+        }
+        let score = |k: &usize| fwd.scores.get(*k).copied().unwrap_or(f32::NEG_INFINITY);
+        // Best score first, the first of equal scores first (as the choice itself); a
+        // selection rather than a sort, so that no panic path links into the ECU image.
+        let mut tried = [false; MAX_PLANS];
+        if let Some(t) = tried.get_mut(fwd.plan as usize) {
+            *t = true;
+        }
+        (1..plans).find_map(|_| {
+            let k = (0..plans)
+                .filter(|k| !tried.get(*k).copied().unwrap_or(true))
+                .min_by(|a, b| score(b).total_cmp(&score(a)))?;
+            if let Some(t) = tried.get_mut(k) {
+                *t = true;
+            }
+            let knots = *fwd.plans.get(k)?;
+            let raw = sampled(&knots, &fwd.log_std, noise);
+            let mut report = SafetyReport::default();
+            let (traj, outcome) = self.cage.apply(&raw, obs, &mut report);
+            let clean = outcome != Outcome::MinimumRisk
+                && !report.flags.contains(SafetyRule::Obstacle)
+                && !report.flags.contains(SafetyRule::Corridor)
+                && self.cage.leaves_room(&traj, &obs.image, obs.ego.speed);
+            clean.then_some((knots, raw, (traj, outcome, report)))
+        })
+    }
+}
+
+/// A plan swapped in by [`Runtime::around_obstacle`]: its knots, its action, and the cage's
+/// trajectory, outcome and report for it.
+type Swap = ([f32; ACTION_DIM], [f32; ACTION_DIM], (Trajectory, Outcome, SafetyReport));
+
+/// mean + σ·ε, the action sampled mode drives (ε = 0: the mean).
+fn sampled(mean: &[f32; ACTION_DIM], log_std: &[f32; ACTION_DIM], eps: &[f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
+    core::array::from_fn(|i| {
+        let (m, l, e) = (mean.get(i), log_std.get(i), eps.get(i));
+        m.copied().unwrap_or(0.0) + libm::expf(l.copied().unwrap_or(0.0)) * e.copied().unwrap_or(0.0)
+    })
 }

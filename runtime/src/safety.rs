@@ -48,6 +48,9 @@ const MAX_SWEEP_SAMPLES: usize = 32;
 /// centre ray meets, so an obstacle overlapping the car's side by a sliver may be labelled
 /// only on pixels just beyond it.
 const SWEEP_MARGIN: f32 = 0.2;
+/// Most ground lines across the car's width that [`SafetyCage::leaves_room`] tests at one path
+/// point (a metre apart over a 3 s path at 8 m/s).
+const MAX_ROOM_LINES: usize = 32;
 /// Steps of the corridor bend: up to this many times [`BEND_STEP`] to either side.
 const BEND_STEPS: usize = 12;
 /// Smallest corridor bend, curvature added to the path, 1/m (0.06 at the most: a 17 m
@@ -413,6 +416,26 @@ impl SafetyCage {
             }
         }
         best
+    }
+
+    /// Whether `traj` leaves room for every obstacle in view, should it move on at up to the
+    /// car's own speed: at each point, across the car's width, no obstacle shows from the
+    /// front bumper plus the stop margin back to where an obstacle as fast as the car would
+    /// have started from (one line a metre). A plan the runtime swaps in for a blocked one
+    /// enters another lane, and the stop rule, which looks ahead of the bumper as if the
+    /// scene stood still, misses a bicycle the car closes on beside it there.
+    pub fn leaves_room(&self, traj: &Trajectory, image: &SegmentationImage, v0: f32) -> bool {
+        let l = &self.limits;
+        let front = l.front_overhang + l.stop_margin;
+        !traj.points.iter().any(|p| {
+            let (c, s) = (libm::cosf(p.heading), libm::sinf(p.heading));
+            let back = (v0.max(0.0) * p.time).min(p.arc_length);
+            let lines = libm::ceilf(front + back).clamp(0.0, MAX_ROOM_LINES as f32) as usize;
+            (0..=lines).any(|k| {
+                let a = front - k as f32 * (front + back) / lines.max(1) as f32;
+                self.obstacle_across(image, p.x + c * a, p.y + s * a, (c, s))
+            })
+        })
     }
 
     /// Whether an obstacle shows anywhere across the car's width on the ground line through

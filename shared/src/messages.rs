@@ -255,11 +255,14 @@ pub enum SafetyRule {
     LimitsUnsatisfiable = 1 << 13,
     /// The minimum-risk manoeuvre (controlled stop in lane) replaced the trajectory.
     MinimumRiskManeuver = 1 << 14,
+    /// The best-scoring plan of a network of several plans stopped for an obstacle; another
+    /// of its plans, which the cage passed clear, was driven instead.
+    OtherPlan = 1 << 15,
 }
 
 impl SafetyRule {
     /// Every rule, in bit order.
-    pub const ALL: [SafetyRule; 15] = [
+    pub const ALL: [SafetyRule; 16] = [
         SafetyRule::InputInvalid,
         SafetyRule::InputStale,
         SafetyRule::ActionNonFinite,
@@ -275,6 +278,7 @@ impl SafetyRule {
         SafetyRule::CannotStopInTime,
         SafetyRule::LimitsUnsatisfiable,
         SafetyRule::MinimumRiskManeuver,
+        SafetyRule::OtherPlan,
     ];
 }
 
