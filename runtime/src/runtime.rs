@@ -159,10 +159,8 @@ impl<'w> Runtime<'w> {
         p.mean = fwd.mean;
         p.log_std = fwd.log_std;
         p.value = fwd.value;
-        for ((((raw, lp), eps), mean), log_std) in
-            p.raw_action.iter_mut().zip(&mut p.log_prob).zip(noise).zip(fwd.mean).zip(fwd.log_std)
-        {
-            *raw = mean + libm::expf(log_std) * eps;
+        p.raw_action = sampled(&fwd.mean, &fwd.log_std, &noise);
+        for ((lp, eps), log_std) in p.log_prob.iter_mut().zip(noise).zip(fwd.log_std) {
             *lp = -0.5 * eps * eps - log_std - HALF_LN_TAU;
         }
         let (mut traj, mut outcome) = self.cage.apply(&p.raw_action, obs, &mut cmd.safety);
