@@ -11,7 +11,8 @@
 //!   dκ/ds;
 //! - [`trajectory`]: 12 outputs → 6 knots → 23×10 trajectory ([`expand`]);
 //! - [`safety`]: the [`SafetyCage`] and its minimum-risk manoeuvre;
-//! - [`runtime`]: [`Runtime::new`] validates once, [`Runtime::step`] never fails.
+//! - [`runtime`]: [`Runtime::new`] validates once, [`Runtime::step`] never fails (and, for a
+//!   network of several plans whose chosen plan is blocked, drives its best clear other plan).
 //!
 //! ```
 //! use egodrive_runtime::trajectory::expand;
