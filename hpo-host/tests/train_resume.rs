@@ -114,7 +114,7 @@ fn a_killed_training_run_resumes_from_its_checkpoint() {
     assert!(report["mean_return"].as_f64().is_some_and(f64::is_finite));
     // What the cage did: a share of decisions for every rule, and the interventions among them.
     let rules = report["safety_rules"].as_object().expect("safety_rules is an object");
-    assert_eq!(rules.len(), 15, "{rules:?}");
+    assert_eq!(rules.len(), egodrive_shared::SafetyRule::ALL.len(), "{rules:?}");
     let share = |v: &serde_json::Value| v.as_f64().filter(|s| (0.0..=1.0).contains(s));
     assert!(rules.values().all(|v| share(v).is_some()), "{rules:?}");
     let interventions = share(&report["intervention_rate"]).expect("intervention_rate in [0, 1]");
