@@ -17,6 +17,8 @@ pub struct Step {
     pub action: [f32; ACTION_DIM],
     /// Per-dimension log-probability when acting.
     pub log_prob: [f32; ACTION_DIM],
+    /// The knots of the plan the runtime drove (the command's `policy.mean`).
+    pub mean: [f32; ACTION_DIM],
     /// Critic value when acting.
     pub value: f32,
     /// Reward received.
@@ -121,6 +123,7 @@ mod tests {
             ego: vec![],
             action: [0.0; ACTION_DIM],
             log_prob: [0.0; ACTION_DIM],
+            mean: [0.0; ACTION_DIM],
             value,
             reward,
             expert_action: None,

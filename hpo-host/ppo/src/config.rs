@@ -379,10 +379,10 @@ impl TrainConfig {
             Err(e) => return Err(ConfigError { key: "network", reason: format!("{e:?}") }),
             Ok(()) => {}
         }
-        if self.network.plans != 1 {
-            // The clipped surrogate needs the log-probability of a Gaussian; a choice among
-            // plans has none here. Networks of several plans are fitted by imitation.
-            return bad("network.plans", "PPO trains networks of one plan (several are fitted by the dagger example)");
+        if !matches!(self.network.plans, 1 | 3) {
+            // Three plans start as keep, change left, change right (`model::LANE_CHANGE`);
+            // for another count there is no such start.
+            return bad("network.plans", "PPO trains networks of one plan or three (keep, change left, change right)");
         }
         if let Err(e) = self.sim.validate() {
             return Err(ConfigError { key: "sim", reason: e.to_string() });
@@ -417,14 +417,18 @@ mod tests {
         let mut c = TrainConfig::preset(Preset::Quick);
         c.ppo.corridor_penalty = -0.1;
         assert_eq!(c.check().unwrap_err().key, "ppo.corridor_penalty");
-        // PPO trains networks of one plan; a count the runtime cannot run is its own reason.
-        for (plans, why) in [(3, "one plan"), (7, "1 to 3")] {
+        // PPO trains networks of one plan or three; a count the runtime cannot run is its
+        // own reason.
+        for (plans, why) in [(2, "one plan or three"), (7, "1 to 3")] {
             let mut c = TrainConfig::preset(Preset::Quick);
             c.network.plans = plans;
             let e = c.check().unwrap_err();
             assert_eq!(e.key, "network.plans");
             assert!(e.reason.contains(why), "{}", e.reason);
         }
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.network.plans = 3;
+        assert!(c.check().is_ok());
         let e = TrainConfig::from_toml("[ppo]\nbatchsize = 3\n").unwrap_err();
         assert!(e.to_string().contains("batchsize"), "{e}");
     }

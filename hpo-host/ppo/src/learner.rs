@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
 use crate::loss::{RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
-use crate::model::ActorCritic;
+use crate::model::{ActorCritic, driven_plan};
 
 /// One minibatch's samples, as flat row-major host buffers.
 #[derive(Debug, Clone, Default)]
@@ -40,6 +40,9 @@ pub struct Minibatch {
     expert_actions: Vec<f32>,
     /// Ego inputs, `[len, ego_inputs]`, for a network that takes them.
     ego: Vec<f32>,
+    /// The knots of the plan the runtime drove, `[len, 12]`, for a network of several plans
+    /// ([`driven_plan`](crate::model::driven_plan)).
+    driven: Vec<f32>,
 }
 
 /// A minibatch whose images or ego inputs do not match the learner's network input.
@@ -68,6 +71,7 @@ impl Minibatch {
             old_values: Vec::with_capacity(samples),
             expert_actions: Vec::new(),
             ego: Vec::new(),
+            driven: Vec::new(),
         }
     }
 
@@ -103,6 +107,13 @@ impl Minibatch {
         self.ego.extend_from_slice(ego);
     }
 
+    /// Appends the knots of the plan the runtime drove for the sample pushed last (the
+    /// command's `policy.mean`), for a network of several plans: the surrogate's ratio is
+    /// that plan's. Ignored unless every sample has them.
+    pub fn push_driven(&mut self, knots: &[f32; ACTION_DIM]) {
+        self.driven.extend(knots);
+    }
+
     /// Samples in the minibatch.
     pub fn len(&self) -> usize {
         self.advantages.len()
@@ -120,7 +131,7 @@ impl Minibatch {
         rows: Range<usize>,
         side: usize,
         device: &Device,
-    ) -> (Tensor<4>, Option<Tensor<2>>, Targets, Option<Tensor<2>>) {
+    ) -> (Tensor<4>, Option<Tensor<2>>, Targets, Option<Tensor<2>>, Option<Tensor<2>>) {
         let b = rows.len();
         let px = 3 * side * side;
         let pixels: Vec<f32> = self.images[rows.start * px..rows.end * px].iter().map(|v| *v as f32 / 255.0).collect();
@@ -141,7 +152,9 @@ impl Minibatch {
         });
         let width = self.ego.len() / self.len().max(1);
         let ego = crate::model::ego_tensor(&slice(&self.ego, width), b, device);
-        (images, ego, t, expert)
+        let driven = (self.driven.len() == self.len() * ACTION_DIM)
+            .then(|| Tensor::from_data(TensorData::new(slice(&self.driven, ACTION_DIM), [b, ACTION_DIM]), device));
+        (images, ego, t, expert, driven)
     }
 }
 
@@ -236,8 +249,11 @@ impl Learner {
             let weight = rows.len() as f32 / n as f32;
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
-            let (images, ego, t, expert) = batch.shard(rows, side, device);
-            let out = model.forward(images, ego);
+            let (images, ego, t, expert, driven) = batch.shard(rows, side, device);
+            let mut out = model.forward(images, ego);
+            if let Some(driven) = driven {
+                out.mean = driven_plan(out.head.clone(), model.plans(), driven);
+            }
             let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
             let mut loss =

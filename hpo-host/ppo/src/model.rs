@@ -6,6 +6,11 @@
 //! from N(0, [`MEAN_HEAD_STD`]²) so that the first policy's mean is nearly the same for
 //! every image (straight ahead at half the speed range: the CleanRL/SB3 practice of a
 //! small final actor layer), and a state-independent log-std of [`INITIAL_LOG_STD`].
+//!
+//! A network of three plans starts as three manoeuvres ([`ActorCritic::with_manoeuvres`]):
+//! the mean head's biases make plan 0 keep the lane, plans 1 and 2 change one lane to the
+//! left and to the right ([`LANE_CHANGE`]), and plan 0 scores highest, so the runtime drives
+//! the keep plan and swaps a change in where the cage would stop it for an obstacle.
 
 use crate::row_conv::{PatchGrid, row_conv};
 use burn::module::{ModuleVisitor, Param};
@@ -14,7 +19,9 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
-use egodrive_shared::dims::{ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS};
+use egodrive_shared::dims::{
+    ACTION_DIM, CONV1_KERNEL, CONV1_STRIDE, CONV2_KERNEL, CONV2_STRIDE, IMAGE_CHANNELS, KNOTS,
+};
 use egodrive_shared::network::TensorKind;
 use egodrive_shared::{NetworkShape, WeightFile};
 use std::sync::{Mutex, PoisonError};
@@ -27,6 +34,14 @@ pub const INITIAL_LOG_STD: f32 = -1.6;
 
 /// Standard deviation of the mean head's initial weights and biases.
 pub const MEAN_HEAD_STD: f64 = 0.01;
+
+/// A lane change's lateral offsets at the six knots (0.5 s apart), m: one 3.5 m lane to the
+/// left in 3 s, the initial shape of the change plans ([`ActorCritic::with_manoeuvres`]).
+pub const LANE_CHANGE: [f32; KNOTS] = [0.3, 1.1, 2.2, 3.0, 3.4, 3.5];
+
+/// The keep plan's initial score above the changes' (0): about 2.7 to 1 in a softmax, and
+/// far above what the score weights' N(0, 0.01²) draws add.
+pub const KEEP_SCORE: f32 = 1.0;
 
 /// The actor-critic of DESIGN §4.
 #[derive(Module, Debug)]
@@ -235,6 +250,39 @@ impl ActorCritic {
             .collect()
     }
 
+    /// A network of three plans as three manoeuvres: adds [`LANE_CHANGE`] (scaled to outputs
+    /// by `lateral_range`, m per unit output) to the lateral biases of plan 1 and subtracts it
+    /// from plan 2's, and sets the scores' biases to [`KEEP_SCORE`], 0, 0. Any other network
+    /// is returned as it is.
+    ///
+    /// Why: the runtime drives a plan other than the best-scoring one only where the cage
+    /// would stop that one for an obstacle and the other is clean; plans drawn alike would
+    /// all keep the lane, so there would be nothing to swap in, and PPO would never see a
+    /// change driven. Started as a change, each plan is trained by PPO on the decisions it
+    /// was driven in (`driven_plan`).
+    pub fn with_manoeuvres(mut self, lateral_range: f32) -> Self {
+        if self.plans != 3 || !(lateral_range > 0.0) {
+            return self;
+        }
+        let Some(bias) = self.mean.bias.take() else { return self };
+        let device = bias.val().device();
+        let mut b = bias.val().into_data().try_to_vec::<f32>().unwrap_or_default();
+        for (plan, side) in [(1usize, 1.0f32), (2, -1.0)] {
+            for (knot, y) in LANE_CHANGE.iter().enumerate() {
+                // Outputs alternate lateral offset and speed, knot by knot.
+                if let Some(v) = b.get_mut(plan * ACTION_DIM + 2 * knot) {
+                    *v += side * y / lateral_range;
+                }
+            }
+        }
+        for (k, v) in b.iter_mut().skip(3 * ACTION_DIM).enumerate() {
+            *v = if k == 0 { KEEP_SCORE } else { 0.0 };
+        }
+        let n = b.len();
+        self.mean.bias = Some(Param::from_tensor(Tensor::from_data(TensorData::new(b, [n]), &device)));
+        self
+    }
+
     /// The same network with log σ of every action dimension set to `log_std`.
     pub fn with_log_std(mut self, log_std: f32, device: &Device) -> Self {
         self.log_std = Param::from_tensor(Tensor::full([ACTION_DIM], log_std, device));
@@ -335,6 +383,27 @@ pub fn chosen_plan(head: Tensor<2>, plans: usize) -> Tensor<2> {
     let scores = head.clone().slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
     let index = scores.argmax(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM);
     head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]).gather(1, index).reshape([b, ACTION_DIM])
+}
+
+/// The knots of each sample's plan nearest `driven` (`[batch, 12]`, the knots of the plan the
+/// runtime drove, as its command carries them), `[batch, 12]`, from the mean head's
+/// `[batch, plans·13]` (the head itself for one plan).
+///
+/// Why nearest: the runtime drives the best-scoring plan or, where the cage would stop it
+/// for an obstacle, another one; the command carries that plan's knots, not its index. At
+/// the first minibatch of an update the network is the one that acted, so the plan found is
+/// the plan driven (to the runtime's 1e-4); the plans of a network started as manoeuvres
+/// differ by a lane change, far more than an update moves them. The choice is detached: the
+/// gradient reaches only the knots of the plan found.
+pub fn driven_plan(head: Tensor<2>, plans: usize, driven: Tensor<2>) -> Tensor<2> {
+    if plans <= 1 {
+        return head;
+    }
+    let b = head.dims()[0];
+    let knots = head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]);
+    let distance = (knots.clone().detach() - driven.detach().unsqueeze_dim::<3>(1)).square().sum_dim(2);
+    let index = distance.argmin(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM);
+    knots.gather(1, index).reshape([b, ACTION_DIM])
 }
 
 /// `[batch, ego.len() / batch]` from host values, or `None` when there are none.

@@ -7,7 +7,13 @@
 //! - observations scaled to [0, 1] (byte / 255), nothing else;
 //! - the sampled action is stored unclamped (the log-probability is of what was sampled);
 //!   the runtime's safety cage clamps what is executed;
-//! - a final minibatch smaller than half a batch is dropped.
+//! - a final minibatch smaller than half a batch is dropped;
+//! - a network of three plans (`network.plans = 3`): the ratio is that of the plan the runtime
+//!   drove, its best-scoring one or the one it swapped in around an obstacle, found as the plan
+//!   nearest the knots the command carries (`model::driven_plan`); the scores get no gradient
+//!   (the runtime's choice has no probability in the surrogate), so a fresh network's keep
+//!   plan stays first (`ActorCritic::with_manoeuvres`) and a fine-tuned one keeps the scores it
+//!   was fitted with.
 
 use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
@@ -256,7 +262,9 @@ pub fn train_with(
     let start = resume.as_ref().map_or(0, |c| c.next_update);
     let stream_seed = if start == 0 { cfg.seed } else { resume_seed(cfg.seed, start) };
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed);
-    let mut model = ActorCritic::init(&cfg.network, cfg.seed, &device);
+    // A fresh network of three plans starts as keep, change left, change right.
+    let mut model =
+        ActorCritic::init(&cfg.network, cfg.seed, &device).with_manoeuvres(cfg.sim.trajectory.lateral_range);
     if let (None, Some(path)) = (&resume, &cfg.init_policy) {
         model = initial_model(path, &cfg.network, &device)?;
     }
@@ -283,6 +291,8 @@ pub fn train_with(
     let side = cfg.network.input_side();
     let n = rollout.agents();
     let buffer_size = p.buffer();
+    // Each sample's ratio is that of the plan the runtime drove (`model::driven_plan`).
+    let several_plans = cfg.network.plans > 1;
     let mut seg = Segmenter::new(n, p.time_horizon, p.gamma, p.lambda);
     let mut report = TrainReport {
         metrics: vec![],
@@ -390,6 +400,7 @@ pub fn train_with(
                     ego,
                     action: c.raw_action,
                     log_prob: c.log_prob,
+                    mean: c.mean,
                     value: c.value,
                     reward: learning_reward(st.reward, cmd.safety.flags, p.corridor_penalty),
                     expert_action,
@@ -421,6 +432,9 @@ pub fn train_with(
                     let st = &e.step;
                     minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
                     minibatch.push_ego(&st.ego);
+                    if several_plans {
+                        minibatch.push_driven(&st.mean);
+                    }
                     if let Some(a) = &st.expert_action {
                         minibatch.push_expert_action(a);
                     }

@@ -5,8 +5,9 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_ppo::ActorCritic;
+use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
 use egodrive_ppo::loss::{RatioMode, Targets, log_prob, ppo_loss};
-use egodrive_ppo::model::{ego_tensor, seeded_draw};
+use egodrive_ppo::model::{driven_plan, ego_tensor, seeded_draw};
 use egodrive_ppo::trainer;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
@@ -60,6 +61,75 @@ fn export_round_trips_and_log_probs_match_the_runtime() {
             assert!(diff < 1e-4);
         }
     }
+}
+
+#[test]
+fn a_network_of_three_plans_rates_the_plan_the_runtime_drove() {
+    // Three plans started as manoeuvres: keep, one lane left, one lane right, the keep plan
+    // scored first. A car 20–25 m ahead in the lane makes the cage stop the keep plan, so the
+    // runtime drives a change instead; the trainer's log-prob must be that change's. (At
+    // 10 m/s, about the fresh network's planned speed, so the limits leave the change whole;
+    // σ ≈ 0.05, a fine-tune's.)
+    let device = Device::flex().autodiff();
+    let shape = egodrive_shared::NetworkShape { plans: 3, ..support::SMALL };
+    let lateral_range = egodrive_shared::TrajectoryConfig::default().lateral_range;
+    let model = ActorCritic::init(&shape, 3, &device).with_manoeuvres(lateral_range).with_log_std(-3.0, &device);
+    let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
+    let cam = CameraModel::default();
+    let (mut xs, mut acts, mut lps, mut driven) = (vec![], vec![], vec![], vec![]);
+    let (mut swapped, mut with_plan, mut without) =
+        (vec![], Minibatch::with_capacity(4, 42), Minibatch::with_capacity(4, 42));
+    for (i, obstacle) in [None, Some((20.0, 0.0)), Some((25.0, 0.0)), None].into_iter().enumerate() {
+        let obs = support::observation(support::road_scene(&cam, obstacle), 10.0);
+        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
+        let mut cmd = Command::default();
+        rt.step(&obs, Mode::Sampled(noise), obs.header.timestamp_ns, &mut cmd);
+        swapped.push(cmd.safety.flags.contains(egodrive_shared::SafetyRule::OtherPlan));
+        xs.extend(input(&obs, 2));
+        acts.extend(cmd.policy.raw_action);
+        lps.extend(cmd.policy.log_prob);
+        driven.extend(cmd.policy.mean);
+        // The trainer's path: the command's knots go with the sample into the minibatch.
+        let p = &cmd.policy;
+        for batch in [&mut with_plan, &mut without] {
+            batch.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, 1.0, 0.0, p.value);
+        }
+        with_plan.push_driven(&p.mean);
+    }
+    assert_eq!(swapped, [false, true, true, false], "the runtime swaps a change in behind the car only");
+    let b = 4;
+    let x = Tensor::<4>::from_data(TensorData::new(xs, [b, 3, 42, 42]), &device);
+    let a = Tensor::<2>::from_data(TensorData::new(acts, [b, 12]), &device);
+    let driven = Tensor::<2>::from_data(TensorData::new(driven, [b, 12]), &device);
+    let out = model.forward(x, None);
+    let max_diff = |mean: Tensor<2>| {
+        let lp: Vec<f32> = log_prob(a.clone(), mean, out.log_std.clone()).into_data().try_to_vec::<f32>().unwrap();
+        lp.iter().zip(&lps).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max)
+    };
+    let of_driven = max_diff(driven_plan(out.head.clone(), 3, driven));
+    let of_best = max_diff(out.mean.clone());
+    println!("max |Δ log-prob|: the plan driven {of_driven:e}, the best-scoring plan {of_best:e}");
+    assert!(of_driven < 1e-4);
+    assert!(of_best > 1.0, "the best-scoring plan is not the one the runtime drove behind the car");
+    // And through the learner: the first step's ratio is 1 only with the knots driven.
+    let learner = Learner::new(model.clone(), 1e-8, 2, 42, &device);
+    let settings = StepSettings {
+        learning_rate: 1e-4,
+        epsilon: 0.2,
+        beta: 0.0,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+        imitation_weight: 0.0,
+    };
+    let kl = |batch: &Minibatch| learner.gradients(batch, settings).unwrap().1;
+    let (rated, unrated) = (kl(&with_plan), kl(&without));
+    println!(
+        "learner: approx KL {:e}, clip fraction {} (without the knots: {:e}, {})",
+        rated.approx_kl, rated.clip_fraction, unrated.approx_kl, unrated.clip_fraction
+    );
+    assert!(rated.approx_kl.abs() < 1e-5 && rated.clip_fraction == 0.0, "{rated:?}");
+    assert!(unrated.clip_fraction > 0.0, "{unrated:?}");
 }
 
 #[test]
