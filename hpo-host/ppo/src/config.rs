@@ -86,6 +86,11 @@ pub struct PpoConfig {
     /// "PPO leans on the cage that steers"). The episode returns reported, and the objective,
     /// stay the simulator's reward. Default 0 (the paper's reward).
     pub corridor_penalty: f32,
+    /// Weight of a penalty on the policy's distance from the policy the run started from
+    /// (`init_policy`): ½·((μ − μ₀)/σ)² per dimension of the plan driven, the KL divergence at
+    /// equal σ (default 0, none). Fine-tuning an imitated network with PPO otherwise unlearns
+    /// it within a few updates (docs/lap-target.md, "PPO of three plans").
+    pub anchor_weight: f32,
 }
 
 impl Default for PpoConfig {
@@ -111,6 +116,7 @@ impl Default for PpoConfig {
             initial_log_std: None,
             critic_warmup_updates: 0,
             corridor_penalty: 0.0,
+            anchor_weight: 0.0,
         }
     }
 }
@@ -355,6 +361,9 @@ impl TrainConfig {
         if !(p.corridor_penalty >= 0.0 && p.corridor_penalty.is_finite()) {
             return bad("ppo.corridor_penalty", "must be non-negative and finite");
         }
+        if !(p.anchor_weight >= 0.0 && p.anchor_weight.is_finite()) {
+            return bad("ppo.anchor_weight", "must be non-negative and finite");
+        }
         if p.learner_shards == 0 || p.learner_shards > p.batch_size {
             return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
         }
@@ -417,6 +426,9 @@ mod tests {
         let mut c = TrainConfig::preset(Preset::Quick);
         c.ppo.corridor_penalty = -0.1;
         assert_eq!(c.check().unwrap_err().key, "ppo.corridor_penalty");
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.ppo.anchor_weight = f32::INFINITY;
+        assert_eq!(c.check().unwrap_err().key, "ppo.anchor_weight");
         // PPO trains networks of one plan or three; a count the runtime cannot run is its
         // own reason.
         for (plans, why) in [(2, "one plan or three"), (7, "1 to 3")] {

@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
 use crate::loss::{RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
-use crate::model::{ActorCritic, driven_plan};
+use crate::model::{ActorCritic, nearest_plan, plan_knots};
 
 /// One minibatch's samples, as flat row-major host buffers.
 #[derive(Debug, Clone, Default)]
@@ -202,6 +202,7 @@ pub struct Learner {
     shards: usize,
     side: usize,
     device: Device,
+    anchor: Option<(ActorCritic, f32)>,
 }
 
 impl Learner {
@@ -209,7 +210,16 @@ impl Learner {
     /// each minibatch into `shards` (at least 1) shards of consecutive samples.
     pub fn new(model: ActorCritic, adam_epsilon: f32, shards: usize, side: usize, device: &Device) -> Self {
         let optim = AdamConfig::new().with_epsilon(adam_epsilon).init();
-        Self { model, optim, shards: shards.max(1), side, device: device.clone() }
+        Self { model, optim, shards: shards.max(1), side, device: device.clone(), anchor: None }
+    }
+
+    /// The same learner with a penalty of `weight` on the policy's distance from `anchor`'s
+    /// (`ppo.anchor_weight`): ½·((μ − μ₀)/σ)² of each sample's plan driven, averaged over
+    /// samples and dimensions, σ detached: the KL divergence from the anchor's Gaussian to
+    /// the policy's at equal σ, per dimension. A weight of 0 or less adds nothing.
+    pub fn with_anchor(mut self, anchor: &ActorCritic, weight: f32) -> Self {
+        self.anchor = (weight > 0.0).then(|| (anchor.valid(), weight));
+        self
     }
 
     /// The current model.
@@ -244,20 +254,35 @@ impl Learner {
             return Ok((GradientsParams::new(), StepLoss::default()));
         }
         let ranges = shard_ranges(n, self.shards);
-        let (side, device) = (self.side, &self.device);
+        let (side, device, anchor) = (self.side, &self.device, self.anchor.as_ref());
         let shard = |model: ActorCritic, rows: Range<usize>| -> (GradientsParams, StepLoss) {
             let weight = rows.len() as f32 / n as f32;
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
             let (images, ego, t, expert, driven) = batch.shard(rows, side, device);
+            // On the inner backend: a constant to the loss, and no autodiff graph to keep.
+            let anchored = anchor.map(|(a, w)| (a.forward(images.clone().inner(), ego.clone().map(Tensor::inner)), *w));
             let mut out = model.forward(images, ego);
-            if let Some(driven) = driven {
-                out.mean = driven_plan(out.head.clone(), model.plans(), driven);
+            let plans = model.plans();
+            let index = driven.map(|d| nearest_plan(out.head.clone(), plans, d));
+            if let Some(index) = &index {
+                out.mean = plan_knots(out.head.clone(), plans, index.clone());
             }
+            let anchor_term = anchored.map(|(a, w)| {
+                let anchor_mean = match &index {
+                    Some(index) => plan_knots(a.head, plans, index.clone().inner()),
+                    None => a.mean,
+                };
+                let std = out.log_std.clone().detach().exp().unsqueeze_dim::<2>(0);
+                ((out.mean.clone() - anchor_mean) / std).square().mean().mul_scalar(0.5 * w)
+            });
             let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
             let mut loss =
                 if s.critic_only { value_only_loss(out, t) } else { ppo_loss(out, t, s.epsilon, s.beta, s.ratio) };
+            if let Some(term) = anchor_term.filter(|_| !s.critic_only) {
+                loss.total = loss.total + term;
+            }
             let mut imitation = 0.0;
             if let Some(bc) = bc {
                 imitation = bc.clone().detach().into_scalar::<f32>();

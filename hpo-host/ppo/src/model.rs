@@ -399,11 +399,24 @@ pub fn driven_plan(head: Tensor<2>, plans: usize, driven: Tensor<2>) -> Tensor<2
     if plans <= 1 {
         return head;
     }
+    let index = nearest_plan(head.clone(), plans, driven);
+    plan_knots(head, plans, index)
+}
+
+/// Each sample's plan nearest `driven` (`[batch, 12]`), as the index [`plan_knots`] takes,
+/// `[batch, 1, 12]`; computed on detached values. For a network of several plans.
+pub fn nearest_plan(head: Tensor<2>, plans: usize, driven: Tensor<2>) -> Tensor<3, Int> {
     let b = head.dims()[0];
-    let knots = head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]);
-    let distance = (knots.clone().detach() - driven.detach().unsqueeze_dim::<3>(1)).square().sum_dim(2);
-    let index = distance.argmin(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM);
-    knots.gather(1, index).reshape([b, ACTION_DIM])
+    let knots = head.detach().slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]);
+    let distance = (knots - driven.detach().unsqueeze_dim::<3>(1)).square().sum_dim(2);
+    distance.argmin(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM)
+}
+
+/// The knots of plan `index` (from [`nearest_plan`]) of each sample, `[batch, 12]`, from the
+/// mean head's `[batch, plans·13]`.
+pub fn plan_knots(head: Tensor<2>, plans: usize, index: Tensor<3, Int>) -> Tensor<2> {
+    let b = head.dims()[0];
+    head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]).gather(1, index).reshape([b, ACTION_DIM])
 }
 
 /// `[batch, ego.len() / batch]` from host values, or `None` when there are none.

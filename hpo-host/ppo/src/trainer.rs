@@ -265,12 +265,15 @@ pub fn train_with(
     // A fresh network of three plans starts as keep, change left, change right.
     let mut model =
         ActorCritic::init(&cfg.network, cfg.seed, &device).with_manoeuvres(cfg.sim.trajectory.lateral_range);
-    if let (None, Some(path)) = (&resume, &cfg.init_policy) {
+    // The policy the run starts from, which a resumed run needs again only as the anchor.
+    let anchored = cfg.ppo.anchor_weight > 0.0;
+    if let (true, Some(path)) = (resume.is_none() || anchored, &cfg.init_policy) {
         model = initial_model(path, &cfg.network, &device)?;
     }
-    if let (None, Some(l)) = (&resume, cfg.ppo.initial_log_std) {
+    if let (true, Some(l)) = (resume.is_none() || anchored, cfg.ppo.initial_log_std) {
         model = model.with_log_std(l, &device);
     }
+    let anchor = model.clone();
     if let Some(c) = &resume {
         let aligned = AlignedBytes::from_slice(&c.weights);
         let file = WeightFile::parse(&aligned)
@@ -330,7 +333,8 @@ pub fn train_with(
             },
         )
     };
-    let mut learner = Learner::new(model, p.adam_epsilon, p.learner_shards, side, &device);
+    let mut learner =
+        Learner::new(model, p.adam_epsilon, p.learner_shards, side, &device).with_anchor(&anchor, p.anchor_weight);
     let mut policy_bytes = export(learner.model(), start)?;
     // Carried across updates: an episode's noise does not restart at an update boundary.
     let mut noise = ExplorationNoise::new(n, p.noise_correlation).with_knot_correlation(p.knot_noise_length);

@@ -179,4 +179,13 @@ fn the_shipped_fine_tuning_configs_are_valid() {
         ego, expected,
         "fine_tune_ego84.toml is imitation84.toml less the term, 60 updates (patience 60), speed in"
     );
+
+    // PPO from the shipped three-plan network: clone84.toml's simulator and the network's shape.
+    let three = TrainConfig::from_toml(include_str!("../configs/fine_tune_three_plans.toml")).unwrap();
+    three.check().unwrap();
+    assert_eq!((&three.sim, &three.limits), (&clone.sim, &clone.limits));
+    let shipped = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../../policies/three-plan-30m.policy")).unwrap();
+    let shipped = AlignedBytes::from_slice(&shipped);
+    assert_eq!(&three.network, WeightFile::parse(&shipped).unwrap().shape(), "the shipped network's shape");
+    assert_eq!((three.ppo.anchor_weight, three.ppo.learning_rate, three.ppo.max_updates), (10.0, 1e-5, 22));
 }

@@ -214,3 +214,46 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
         }
     }
 }
+
+/// `ppo.anchor_weight`: the penalty on the distance from the policy the run started from
+/// holds the mean near it under the same surrogate steps.
+#[test]
+fn an_anchor_holds_the_policy_near_the_one_it_started_from() {
+    let device = Device::flex().autodiff();
+    let shape: NetworkShape = support::SMALL;
+    let side = shape.input_side();
+    let (b, px) = (16, 3 * side * side);
+    let bytes: Vec<u8> = noise(b * px, 0.9).iter().map(|v| (v.abs() * 255.0) as u8).collect();
+    let (actions, logp, adv) = (noise(b * 12, 1.5), noise(b * 12, 2.5), noise(b, 3.5));
+    let mut batch = Minibatch::with_capacity(b, side);
+    for i in 0..b {
+        let a: [f32; 12] = std::array::from_fn(|j| actions[i * 12 + j]);
+        let l: [f32; 12] = std::array::from_fn(|j| logp[i * 12 + j] - 2.0);
+        batch.push(&bytes[i * px..(i + 1) * px], &a, &l, adv[i], 0.0, 0.0);
+    }
+    let settings = StepSettings {
+        learning_rate: 1e-3,
+        epsilon: 0.2,
+        beta: 0.0,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+        imitation_weight: 0.0,
+    };
+    let start = ActorCritic::init(&shape, 4, &device);
+    let pixels: Vec<f32> = bytes.iter().map(|v| *v as f32 / 255.0).collect();
+    let mean_of = |m: &ActorCritic| -> Vec<f32> {
+        m.forward_pixels(&pixels, &[], b, side, &device).mean.into_data().try_to_vec::<f32>().unwrap()
+    };
+    let initial = mean_of(&start);
+    let drift = |weight: f32| {
+        let mut learner = Learner::new(start.clone(), 1e-8, 1, side, &device).with_anchor(&start, weight);
+        for _ in 0..20 {
+            learner.step(&batch, settings).unwrap();
+        }
+        mean_of(learner.model()).iter().zip(&initial).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max)
+    };
+    let (free, held) = (drift(0.0), drift(100.0));
+    println!("largest move of the mean in 20 steps: {free:e} free, {held:e} anchored");
+    assert!(free > 1e-3, "the surrogate moves the mean: {free:e}");
+    assert!(held < 0.25 * free, "the anchor holds it: {held:e} against {free:e}");
+}
