@@ -260,8 +260,11 @@ impl Learner {
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
             let (images, ego, t, expert, driven) = batch.shard(rows, side, device);
-            // On the inner backend: a constant to the loss, and no autodiff graph to keep.
-            let anchored = anchor.map(|(a, w)| (a.forward(images.clone().inner(), ego.clone().map(Tensor::inner)), *w));
+            // On the inner backend: a constant to the loss, and no autodiff graph to keep. Not
+            // in critic-only steps, whose loss has no policy term.
+            let anchored = anchor
+                .filter(|_| !s.critic_only)
+                .map(|(a, w)| (a.forward(images.clone().inner(), ego.clone().map(Tensor::inner)), *w));
             let mut out = model.forward(images, ego);
             let plans = model.plans();
             let index = driven.map(|d| nearest_plan(out.head.clone(), plans, d));
@@ -280,7 +283,7 @@ impl Learner {
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
             let mut loss =
                 if s.critic_only { value_only_loss(out, t) } else { ppo_loss(out, t, s.epsilon, s.beta, s.ratio) };
-            if let Some(term) = anchor_term.filter(|_| !s.critic_only) {
+            if let Some(term) = anchor_term {
                 loss.total = loss.total + term;
             }
             let mut imitation = 0.0;
