@@ -5,7 +5,7 @@
 //! only where the network offers other plans. This asks whether PPO's plan is enough if the
 //! runtime is offered lane changes built from it: plan 0 is the policy's own head, plans 1
 //! and 2 the same head with its lateral knots shifted by a lane change to the left and to the
-//! right (`CHANGE`, times `SCALE`, default 1), and the scores' weights are 0 with biases
+//! right (`model::LANE_CHANGE`, times `SCALE`, default 1), and the scores' weights are 0 with biases
 //! 1, 0, 0, so the runtime always prefers the policy's own plan and turns to a change only
 //! where the cage would stop that plan for an obstacle.
 //!
@@ -14,16 +14,13 @@
 //! cargo run --release -p egodrive-hpo -- eval --policy runs/grafted.policy --config runs/quick/config.toml --seeds 20 --max-episode-steps 2000
 //! ```
 
+use egodrive_ppo::model::LANE_CHANGE;
 use egodrive_shared::TensorKind::{ActorMeanBias, ActorMeanWeight};
-use egodrive_shared::dims::{ACTION_DIM, KNOTS};
+use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata, encode};
 use egodrive_shared::{NetworkShape, WeightFile};
 
 type Error = Box<dyn std::error::Error>;
-
-/// A lane change's lateral offsets at the six knots (0.5 s apart), m: one 3.5 m lane left
-/// (the change of `runtime/tests/plans.rs`).
-const CHANGE: [f32; KNOTS] = [0.3, 1.1, 2.2, 3.0, 3.4, 3.5];
 
 fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -46,7 +43,7 @@ fn main() -> Result<(), Error> {
                     for (i, w) in row.iter().enumerate() {
                         // Outputs alternate lateral offset and speed, knot by knot.
                         let shift = if bias && k > 0 && i % 2 == 0 {
-                            let y = scale * CHANGE[i / 2] / lateral_range;
+                            let y = scale * LANE_CHANGE[i / 2] / lateral_range;
                             if k == 1 { y } else { -y }
                         } else {
                             0.0

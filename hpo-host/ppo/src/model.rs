@@ -382,7 +382,7 @@ pub fn chosen_plan(head: Tensor<2>, plans: usize) -> Tensor<2> {
     let b = head.dims()[0];
     let scores = head.clone().slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
     let index = scores.argmax(1).reshape([b, 1, 1]).repeat_dim(2, ACTION_DIM);
-    head.slice([0..b, 0..plans * ACTION_DIM]).reshape([b, plans, ACTION_DIM]).gather(1, index).reshape([b, ACTION_DIM])
+    plan_knots(head, plans, index)
 }
 
 /// The knots of each sample's plan nearest `driven` (`[batch, 12]`, the knots of the plan the
