@@ -13,7 +13,7 @@
 //! |---|---|---|---|
 //! | `egodrive::ObservationV1` | sim → node, trainer | 21,240 | [`Frame`] (16) · `Observation` (21,224: header 32, ego 24, image 84·84·3) |
 //! | `egodrive::CommandV1` | node → sim, trainer | 1,200 | [`Frame`] · policy_seq u64 · flags u32 · reserved u32 · `Command` |
-//! | `egodrive::NoiseV1` | trainer → node | 64 | [`Frame`] · 12 × f32 standard-normal draws |
+//! | `egodrive::NoiseV1` | trainer → node | 72 | [`Frame`] · 12 × f32 standard-normal draws · choice f32 · flags u32 |
 //! | `egodrive::StepResultV1` | sim → trainer | 21,312 | [`Frame`] · flags · verdict · reward terms · episode counters · final `Observation` |
 //! | `egodrive::ControlV1` | trainer → sim | 24 | kind u32 · reserved u32 · seed u64 · request u64 |
 //! | `egodrive::PolicyHeaderV1` + `[u8]` | trainer → node | 24 + n | user header; slice = weight file ‖ postcard runtime config |
@@ -108,8 +108,16 @@ pub struct NoiseV1 {
     pub frame: Frame,
     /// ε, one per action dimension.
     pub noise: [f32; ACTION_DIM],
+    /// The uniform draw in [0, 1) that picks the plan, when `flags` has [`NOISE_CHOICE`].
+    pub choice: f32,
+    /// `NOISE_*` bits.
+    pub flags: u32,
 }
 zero_copy!(NoiseV1, "egodrive::NoiseV1");
+
+/// `NoiseV1::flags`: the runtime draws the plan with `choice` (the runtime's
+/// `Mode::SampledChoice`) instead of driving the best-scoring one (`Mode::Sampled`).
+pub const NOISE_CHOICE: u32 = 1 << 0;
 
 /// `StepResultV1::flags`: collision, off-road or stall; bootstrap with 0.
 pub const STEP_TERMINATED: u32 = 1 << 0;
@@ -221,7 +229,7 @@ const _: () = {
     assert!(align_of::<ObservationV1>() == 8);
     assert!(offset_of!(ObservationV1, observation) == 16);
     assert!(offset_of!(CommandV1, command) == 32);
-    assert!(size_of::<NoiseV1>() == 64);
+    assert!(size_of::<NoiseV1>() == 72);
     assert!(size_of::<ControlV1>() == 24);
     assert!(size_of::<PolicyHeaderV1>() == 24);
     assert!(size_of::<RawFrameV1>() == size_of::<ObservationV1>());

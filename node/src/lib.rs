@@ -23,13 +23,13 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use egodrive_ipc::payload::COMMAND_WATCHDOG;
+use egodrive_ipc::payload::{COMMAND_WATCHDOG, NOISE_CHOICE};
 use egodrive_ipc::{
     CommandV1, Domain, Frame, Ipc, IpcError, MAX_AGENTS, NoiseV1, ObservationV1, PolicyHeaderV1, Role, RuntimeSettings,
     Services, WaitMode, Wake,
 };
 use egodrive_runtime::{LoadError, Mode, Runtime, RuntimeConfig, Status};
-use egodrive_shared::dims::{ACTION_DIM, IMAGE_LEN};
+use egodrive_shared::dims::IMAGE_LEN;
 use egodrive_shared::weights::AlignedBytes;
 use egodrive_shared::{Command, EgoState, Observation, SegmentationImage};
 use iceoryx2::port::listener::Listener;
@@ -203,9 +203,12 @@ impl AgentSlot {
         Self { pending_at: None, pending: blank(), noise: None, last_at: None, last: blank() }
     }
 
-    /// The trainer's draws for `obs`, if they came.
-    fn draws_for(&self, obs: &ObservationV1) -> Option<[f32; ACTION_DIM]> {
-        self.noise.filter(|z| z.frame == obs.frame).map(|z| z.noise)
+    /// The sampled mode of the trainer's draws for `obs`, if they came.
+    fn draws_for(&self, obs: &ObservationV1) -> Option<Mode> {
+        self.noise.filter(|z| z.frame == obs.frame).map(|z| match z.flags & NOISE_CHOICE {
+            0 => Mode::Sampled(z.noise),
+            _ => Mode::SampledChoice { noise: z.noise, choice: z.choice },
+        })
     }
 }
 
@@ -248,9 +251,7 @@ impl NodeState {
     fn mode_for(&self, obs: &ObservationV1, noise: NoiseSource) -> Option<Mode> {
         match noise {
             NoiseSource::Deterministic => Some(Mode::Deterministic),
-            NoiseSource::Trainer => {
-                self.agents.get(obs.frame.agent as usize)?.as_ref()?.draws_for(obs).map(Mode::Sampled)
-            }
+            NoiseSource::Trainer => self.agents.get(obs.frame.agent as usize)?.as_ref()?.draws_for(obs),
         }
     }
 
@@ -415,7 +416,7 @@ pub fn serve_policy<S: Stepper>(
                         slot.pending.observation.header.timestamp_ns + at.elapsed().as_nanos() as u64,
                     ),
                     NoiseSource::Trainer => match slot.draws_for(&slot.pending) {
-                        Some(z) => (Mode::Sampled(z), slot.pending.observation.header.timestamp_ns),
+                        Some(mode) => (mode, slot.pending.observation.header.timestamp_ns),
                         None => {
                             waiting = true;
                             continue;

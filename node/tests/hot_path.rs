@@ -28,7 +28,7 @@ impl Stepper for Recorder {
         cmd.header.sequence = obs.header.sequence;
         cmd.policy.raw_action[0] = match mode {
             Mode::Deterministic => 0.0,
-            Mode::Sampled(eps) => eps[0],
+            Mode::Sampled(eps) | Mode::SampledChoice { noise: eps, .. } => eps[0],
         };
         Status::Nominal
     }
@@ -169,7 +169,7 @@ fn issue7_node_answers_with_the_trainers_noise_whichever_comes_first() {
     let draws = |x: f32| [x; 12];
     // Noise first: it must be kept for an agent the node has not seen yet.
     let a = observation(1, 2);
-    noise_pub.send_copy(NoiseV1 { frame: a.frame, noise: draws(0.25) }).unwrap();
+    noise_pub.send_copy(NoiseV1 { frame: a.frame, noise: draws(0.25), choice: 0.0, flags: 0 }).unwrap();
     wake.notify().unwrap();
     std::thread::sleep(Duration::from_millis(50));
     obs_pub.send_copy(a.clone()).unwrap();
@@ -181,7 +181,7 @@ fn issue7_node_answers_with_the_trainers_noise_whichever_comes_first() {
     obs_pub.send_copy(b.clone()).unwrap();
     wake.notify().unwrap();
     assert!(commands_within(&commands, Duration::from_millis(150)).is_empty(), "nothing before the noise");
-    noise_pub.send_copy(NoiseV1 { frame: b.frame, noise: draws(-1.5) }).unwrap();
+    noise_pub.send_copy(NoiseV1 { frame: b.frame, noise: draws(-1.5), choice: 0.0, flags: 0 }).unwrap();
     wake.notify().unwrap();
     let c = command_for(&commands, b.frame, Duration::from_secs(10));
     assert_eq!(c.command.policy.raw_action[0], -1.5);

@@ -228,6 +228,29 @@ pub fn best_plan(scores: &[f32]) -> u8 {
     best as u8
 }
 
+/// The plan whose probability under softmax(`scores`) covers the uniform draw `u`: plan k
+/// where P(0) + … + P(k − 1) ≤ u < P(0) + … + P(k) (the inverse of the choice's distribution
+/// function, so that a uniform u draws plan k with probability P(k)). A draw outside [0, 1),
+/// or scores that are not finite, choose as [`best_plan`] does.
+pub fn drawn_plan(scores: &[f32], u: f32) -> u8 {
+    let best = best_plan(scores);
+    let top = scores.get(best as usize).copied().unwrap_or(0.0);
+    if !(0.0..1.0).contains(&u) || !scores.iter().all(|s| s.is_finite()) {
+        return best;
+    }
+    // Shifted by the highest score, so no exponential overflows.
+    let total: f32 = scores.iter().map(|s| libm::expf(s - top)).sum();
+    let mut below = 0.0;
+    for (k, s) in scores.iter().enumerate() {
+        below += libm::expf(s - top) / total;
+        if u < below {
+            return k as u8;
+        }
+    }
+    // Rounding left the last boundary below u: the last plan with any probability.
+    scores.len().saturating_sub(1) as u8
+}
+
 impl<'w> Policy<'w> {
     /// Borrows the tensors of a validated file and builds the palette table.
     pub fn new(file: &WeightFile<'w>) -> Self {

@@ -6,7 +6,7 @@ use egodrive_shared::{
     SafetyRule, Trajectory, TrajectoryConfig, WeightError, WeightFile,
 };
 
-use crate::policy::{Forward, Policy, Scratch};
+use crate::policy::{Forward, Policy, Scratch, drawn_plan};
 use crate::safety::{Outcome, SafetyCage};
 
 /// ½·ln(2π), the Gaussian log-density's constant.
@@ -31,6 +31,17 @@ pub enum Mode {
     /// mean + σ·ε with the caller's standard-normal draws ε (training): the runtime stays
     /// pure and replayable.
     Sampled([f32; ACTION_DIM]),
+    /// As `Sampled`, and for a network of several plans the plan drawn too, from softmax of
+    /// the plans' scores by the caller's uniform draw `choice` ∈ [0, 1)
+    /// ([`drawn_plan`](crate::policy::drawn_plan)), rather than the best-scoring one: the
+    /// choice is then an action PPO can learn (training with `ppo.plan_choice = "sampled"`).
+    /// A network of one plan acts as in `Sampled`.
+    SampledChoice {
+        /// ε, one per action dimension.
+        noise: [f32; ACTION_DIM],
+        /// The uniform draw that picks the plan.
+        choice: f32,
+    },
 }
 
 /// What one step did.
@@ -150,10 +161,18 @@ impl<'w> Runtime<'w> {
             cmd.trajectory = traj;
             return Status::MinimumRisk;
         }
-        let fwd = self.policy.forward(&obs.image, &obs.ego, &mut self.scratch);
+        let mut fwd = self.policy.forward(&obs.image, &obs.ego, &mut self.scratch);
         let noise = match mode {
             Mode::Deterministic => [0.0; ACTION_DIM],
             Mode::Sampled(eps) => eps,
+            Mode::SampledChoice { noise, choice } => {
+                let plans = (self.policy.shape().plans as usize).min(MAX_PLANS);
+                if plans > 1 {
+                    fwd.plan = drawn_plan(fwd.scores.get(..plans).unwrap_or(&[]), choice);
+                    fwd.mean = fwd.plans.get(fwd.plan as usize).copied().unwrap_or(fwd.mean);
+                }
+                noise
+            }
         };
         let p = &mut cmd.policy;
         p.mean = fwd.mean;

@@ -158,3 +158,50 @@ fn a_change_that_would_close_on_a_car_beside_it_is_not_swapped_in() {
     assert!(!cmd.safety.flags.contains(SafetyRule::OtherPlan));
     assert!(cmd.trajectory.points.last().is_some_and(|p| p.speed < 0.1), "a stop is planned");
 }
+
+#[test]
+fn a_sampled_choice_drives_the_plan_its_draw_picks_with_the_softmax_probability() {
+    // Scores 1, 0, −1: softmax 0.665, 0.245, 0.090. The draw picks plan k where it falls
+    // between the cumulative probabilities, on the road as in `drawn_plan` itself.
+    let scores = [1.0f32, 0.0, -1.0];
+    let z: f32 = scores.iter().map(|s| s.exp()).sum();
+    let p: Vec<f32> = scores.iter().map(|s| s.exp() / z).collect();
+    let weights = three_plans(scores);
+    let plans = [knots([0.0; KNOTS]), knots(CHANGE), knots(CHANGE.map(|y| -y))];
+    let eps = [0.0; ACTION_DIM];
+    for (u, want) in [(0.0, 0), (p[0] - 1e-3, 0), (p[0] + 1e-3, 1), (p[0] + p[1] + 1e-3, 2), (0.999, 2)] {
+        let (cmd, _) =
+            step(&weights, road_scene(&CameraModel::default(), None), Mode::SampledChoice { noise: eps, choice: u });
+        assert_eq!(cmd.policy.mean, plans[want], "draw {u}");
+        assert!(!cmd.safety.flags.contains(SafetyRule::OtherPlan));
+    }
+    // A uniform grid of draws picks each plan in proportion to its probability.
+    let n = 10_000;
+    let mut counts = [0usize; 3];
+    for i in 0..n {
+        counts[egodrive_runtime::policy::drawn_plan(&scores, (i as f32 + 0.5) / n as f32) as usize] += 1;
+    }
+    for (c, p) in counts.iter().zip(&p) {
+        assert!((*c as f32 / n as f32 - p).abs() < 2e-4, "{counts:?} against {p:?}");
+    }
+    // A draw outside [0, 1) or scores that are not finite: the best-scoring plan, no panic.
+    for u in [f32::NAN, -0.1, 1.0, f32::INFINITY] {
+        assert_eq!(egodrive_runtime::policy::drawn_plan(&scores, u), 0, "draw {u}");
+    }
+    assert_eq!(egodrive_runtime::policy::drawn_plan(&[0.0, f32::NAN, 2.0], 0.5), 2);
+    assert_eq!(egodrive_runtime::policy::drawn_plan(&[], 0.5), 0);
+    // The plan drawn still gives way where it is blocked: the runtime swaps in a clear one.
+    let (cmd, _) = step(&weights, barricade(15.0, (-1.0, 1.0)), Mode::SampledChoice { noise: eps, choice: 0.01 });
+    assert!(cmd.safety.flags.contains(SafetyRule::OtherPlan));
+    assert_eq!(cmd.policy.mean, plans[1]);
+}
+
+#[test]
+fn a_sampled_choice_changes_nothing_for_a_network_of_one_plan() {
+    let shape_weights = support::random_policy(&SMALL, 3);
+    let eps: [f32; ACTION_DIM] = core::array::from_fn(|i| 0.1 * (i as f32 - 5.5));
+    let image = || road_scene(&CameraModel::default(), Some((20.0, 0.0)));
+    let (a, _) = step(&shape_weights, image(), Mode::Sampled(eps));
+    let (b, _) = step(&shape_weights, image(), Mode::SampledChoice { noise: eps, choice: 0.9 });
+    assert_eq!(a, b);
+}
