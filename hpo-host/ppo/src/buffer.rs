@@ -25,6 +25,11 @@ pub struct Step {
     pub reward: f32,
     /// The scripted expert's action for this decision's state, when imitation is on.
     pub expert_action: Option<[f32; ACTION_DIM]>,
+    /// The uniform draw the runtime picked the plan with (`ppo.plan_choice = "sampled"`).
+    pub choice: Option<f32>,
+    /// The plan that draw picked and its log-probability under the network that acted,
+    /// found before the update ([`Learner::scores`](crate::learner::Learner::scores)).
+    pub chosen: Option<(usize, f32)>,
 }
 
 /// A step with its learning targets, ready for the update.
@@ -127,6 +132,8 @@ mod tests {
             value,
             reward,
             expert_action: None,
+            choice: None,
+            chosen: None,
         }
     }
 

@@ -91,6 +91,29 @@ pub struct PpoConfig {
     /// equal σ (default 0, none). Fine-tuning an imitated network with PPO otherwise unlearns
     /// it within a few updates (docs/lap-target.md, "PPO of three plans").
     pub anchor_weight: f32,
+    /// How the runtime picks among a network's plans while training (ignored for one plan):
+    /// `best`, the best-scoring plan, as it deploys; or `sampled`, a plan drawn from softmax
+    /// of the scores, so that the choice of manoeuvre is an action PPO learns (its
+    /// log-probability joins the surrogate as one more ratio, its entropy the bonus).
+    /// Default `best`: with it the scores get no gradient.
+    pub plan_choice: PlanChoice,
+    /// Correlation of each agent's choice draw from one decision to the next, in [0, 1): the
+    /// uniform draw is Φ(z_t) with z_t = ρ·z_{t−1} + √(1−ρ²)·η_t, restarted each episode, so
+    /// every draw is still uniform and the choice's probability unchanged. A choice redrawn
+    /// independently at 10 Hz would flicker between plans; a lane change takes about 30
+    /// decisions. Default 0.97. Used only with `plan_choice = "sampled"`.
+    pub choice_correlation: f32,
+}
+
+/// How the runtime picks a plan while training ([`PpoConfig::plan_choice`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlanChoice {
+    /// The best-scoring plan (the runtime's `Mode::Sampled`).
+    #[default]
+    Best,
+    /// A plan drawn from softmax of the scores (the runtime's `Mode::SampledChoice`).
+    Sampled,
 }
 
 impl Default for PpoConfig {
@@ -117,6 +140,8 @@ impl Default for PpoConfig {
             critic_warmup_updates: 0,
             corridor_penalty: 0.0,
             anchor_weight: 0.0,
+            plan_choice: PlanChoice::Best,
+            choice_correlation: 0.97,
         }
     }
 }
@@ -364,6 +389,12 @@ impl TrainConfig {
         if !(p.anchor_weight >= 0.0 && p.anchor_weight.is_finite()) {
             return bad("ppo.anchor_weight", "must be non-negative and finite");
         }
+        if !(p.choice_correlation >= 0.0 && p.choice_correlation < 1.0) {
+            return bad("ppo.choice_correlation", "must be in [0, 1)");
+        }
+        if p.plan_choice == PlanChoice::Sampled && self.network.plans < 2 {
+            return bad("ppo.plan_choice", "\"sampled\" draws among plans; it needs network.plans = 3");
+        }
         if p.learner_shards == 0 || p.learner_shards > p.batch_size {
             return bad("ppo.learner_shards", "must be between 1 and ppo.batch_size");
         }
@@ -438,6 +469,15 @@ mod tests {
             assert_eq!(e.key, "network.plans");
             assert!(e.reason.contains(why), "{}", e.reason);
         }
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.ppo.plan_choice = PlanChoice::Sampled;
+        let e = c.check().unwrap_err();
+        assert_eq!(e.key, "ppo.plan_choice");
+        assert!(e.reason.contains("network.plans = 3"), "{}", e.reason);
+        c.network.plans = 3;
+        assert!(c.check().is_ok());
+        c.ppo.choice_correlation = 1.0;
+        assert_eq!(c.check().unwrap_err().key, "ppo.choice_correlation");
         let mut c = TrainConfig::preset(Preset::Quick);
         c.network.plans = 3;
         assert!(c.check().is_ok());

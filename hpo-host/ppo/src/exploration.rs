@@ -80,6 +80,46 @@ impl ExplorationNoise {
     }
 }
 
+/// Every agent's uniform draw that picks a plan (`ppo.plan_choice = "sampled"`): Φ(z_t) of an
+/// AR(1) standard-normal z_t per agent, as [`ExplorationNoise`] correlates its draws, so that
+/// every draw is uniform on [0, 1) and the runtime's choice has its softmax probability, while
+/// a held draw keeps the choice until the scores move across it.
+#[derive(Debug, Clone)]
+pub struct ChoiceDraws {
+    rho: f32,
+    z: Vec<f32>,
+    fresh: Vec<bool>,
+    uniform: Vec<f32>,
+}
+
+impl ChoiceDraws {
+    /// Draws for `agents` agents with decision-to-decision correlation `rho` ∈ [0, 1).
+    pub fn new(agents: usize, rho: f32) -> Self {
+        Self { rho, z: vec![0.0; agents], fresh: vec![true; agents], uniform: vec![0.0; agents] }
+    }
+
+    /// The next decision's draw for every agent (agent order), each in [0, 1).
+    pub fn next<R: Rng>(&mut self, rng: &mut R) -> &[f32] {
+        for ((z, fresh), u) in self.z.iter_mut().zip(&mut self.fresh).zip(&mut self.uniform) {
+            let keep = if *fresh { 0.0 } else { self.rho };
+            let eta: f32 = rng.sample(StandardNormal);
+            *z = keep * *z + (1.0 - keep * keep).sqrt() * eta;
+            *fresh = false;
+            // Φ(z); the largest f32 below 1 where Φ rounds to 1.
+            let phi = 0.5 * libm::erfc(-f64::from(*z) / core::f64::consts::SQRT_2);
+            *u = (phi as f32).min(1.0 - f32::EPSILON / 2.0);
+        }
+        &self.uniform
+    }
+
+    /// Agent `agent`'s episode ended: its next draw is independent of the last.
+    pub fn restart(&mut self, agent: usize) {
+        if let Some(f) = self.fresh.get_mut(agent) {
+            *f = true;
+        }
+    }
+}
+
 /// The Cholesky factor of the squared-exponential correlation over the knots, its rows
 /// scaled to unit length so that every mixed draw is exactly standard normal (the jitter
 /// that keeps the factorisation stable would otherwise add to the variance).
@@ -174,6 +214,24 @@ mod tests {
         // Lateral offsets and speeds stay independent of each other.
         let cross = moment(&|z| z[0] as f64 * z[1] as f64);
         assert!(cross.abs() < 0.03, "lateral-speed correlation {cross}");
+    }
+
+    #[test]
+    fn choice_draws_are_uniform_and_held() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let mut draws = ChoiceDraws::new(1, 0.97);
+        let us: Vec<f32> = (0..60_000).map(|_| draws.next(&mut rng)[0]).collect();
+        assert!(us.iter().all(|u| (0.0..1.0).contains(u)));
+        // Uniform: each tenth of [0, 1) holds a tenth of the draws.
+        for d in 0..10 {
+            let share = us.iter().filter(|u| (**u * 10.0) as usize == d).count() as f64 / us.len() as f64;
+            assert!((share - 0.1).abs() < 0.02, "decile {d}: {share}");
+        }
+        // Held: consecutive draws fall in the same half far more often than chance.
+        let same = us.windows(2).filter(|w| (w[0] < 0.5) == (w[1] < 0.5)).count() as f64 / us.len() as f64;
+        assert!(same > 0.9, "same half {same}");
+        draws.restart(0);
+        draws.restart(3); // out of range: ignored
     }
 
     #[test]

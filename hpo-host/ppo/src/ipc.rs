@@ -13,12 +13,12 @@ use std::path::PathBuf;
 use std::process::{Child, Command as Process, Stdio};
 use std::time::{Duration, Instant};
 
-use egodrive_ipc::payload::{COMMAND_WATCHDOG, CONTROL_RESET};
+use egodrive_ipc::payload::{COMMAND_WATCHDOG, CONTROL_RESET, NOISE_CHOICE};
 use egodrive_ipc::{
     CommandV1, ControlV1, Domain, Frame, Ipc, IpcError, NoiseV1, ObservationV1, PolicyHeaderV1, Role, RuntimeSettings,
     Services, StepResultV1, Wake,
 };
-use egodrive_runtime::Runtime;
+use egodrive_runtime::{Mode, Runtime};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::{Command, Observation};
 use egodrive_sim::{AgentStep, SimConfig};
@@ -276,10 +276,17 @@ impl Rollout for IpcRollout {
     fn act_and_step(
         &mut self,
         _policy: &mut Runtime<'_>,
-        noise: &[[f32; ACTION_DIM]],
+        modes: &[Mode],
     ) -> Result<(&[Command], &[AgentStep]), TrainError> {
-        for (frame, z) in self.frames.iter().zip(noise) {
-            self.noise_pub.send_copy(NoiseV1 { frame: *frame, noise: *z }).map_err(iox("noise send"))?;
+        for (frame, mode) in self.frames.iter().zip(modes) {
+            // The node answers in sampled mode: the mean is a draw of zeros.
+            let (noise, choice, flags) = match *mode {
+                Mode::Deterministic => ([0.0; ACTION_DIM], 0.0, 0),
+                Mode::Sampled(z) => (z, 0.0, 0),
+                Mode::SampledChoice { noise, choice } => (noise, choice, NOISE_CHOICE),
+            };
+            let draws = NoiseV1 { frame: *frame, noise, choice, flags };
+            self.noise_pub.send_copy(draws).map_err(iox("noise send"))?;
         }
         let _ = self.wake_node.notify();
         let tick = self.frames.first().map_or(0, |f| f.tick);

@@ -17,7 +17,9 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
-use crate::loss::{RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
+use burn::tensor::activation::log_softmax;
+
+use crate::loss::{ChoiceTerms, RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
 use crate::model::{ActorCritic, nearest_plan, plan_knots};
 
 /// One minibatch's samples, as flat row-major host buffers.
@@ -43,6 +45,10 @@ pub struct Minibatch {
     /// The knots of the plan the runtime drove, `[len, 12]`, for a network of several plans
     /// ([`driven_plan`](crate::model::driven_plan)).
     driven: Vec<f32>,
+    /// The plan each sample's choice draw picked, `[len]`, and its log-probability when
+    /// acting, for `ppo.plan_choice = "sampled"`.
+    chosen: Vec<i64>,
+    chosen_log_prob: Vec<f32>,
 }
 
 /// A minibatch whose images or ego inputs do not match the learner's network input.
@@ -72,6 +78,8 @@ impl Minibatch {
             expert_actions: Vec::new(),
             ego: Vec::new(),
             driven: Vec::new(),
+            chosen: Vec::new(),
+            chosen_log_prob: Vec::new(),
         }
     }
 
@@ -114,6 +122,14 @@ impl Minibatch {
         self.driven.extend(knots);
     }
 
+    /// Appends the plan the choice draw picked for the sample pushed last and its
+    /// log-probability when acting (`ppo.plan_choice = "sampled"`): the choice is then an
+    /// action in the surrogate. Ignored unless every sample has one.
+    pub fn push_chosen(&mut self, plan: usize, log_prob: f32) {
+        self.chosen.push(plan as i64);
+        self.chosen_log_prob.push(log_prob);
+    }
+
     /// Samples in the minibatch.
     pub fn len(&self) -> usize {
         self.advantages.len()
@@ -131,7 +147,14 @@ impl Minibatch {
         rows: Range<usize>,
         side: usize,
         device: &Device,
-    ) -> (Tensor<4>, Option<Tensor<2>>, Targets, Option<Tensor<2>>, Option<Tensor<2>>) {
+    ) -> (
+        Tensor<4>,
+        Option<Tensor<2>>,
+        Targets,
+        Option<Tensor<2>>,
+        Option<Tensor<2>>,
+        Option<(Tensor<2, Int>, Tensor<2>)>,
+    ) {
         let b = rows.len();
         let px = 3 * side * side;
         let pixels: Vec<f32> = self.images[rows.start * px..rows.end * px].iter().map(|v| *v as f32 / 255.0).collect();
@@ -154,7 +177,15 @@ impl Minibatch {
         let ego = crate::model::ego_tensor(&slice(&self.ego, width), b, device);
         let driven = (self.driven.len() == self.len() * ACTION_DIM)
             .then(|| Tensor::from_data(TensorData::new(slice(&self.driven, ACTION_DIM), [b, ACTION_DIM]), device));
-        (images, ego, t, expert, driven)
+        let chosen = (self.chosen.len() == self.len()).then(|| {
+            let plan = self.chosen[rows.clone()].to_vec();
+            let old = self.chosen_log_prob[rows.clone()].to_vec();
+            (
+                Tensor::from_data(TensorData::new(plan, [b, 1]), device),
+                Tensor::from_data(TensorData::new(old, [b, 1]), device),
+            )
+        });
+        (images, ego, t, expert, driven, chosen)
     }
 }
 
@@ -227,6 +258,36 @@ impl Learner {
         &self.model
     }
 
+    /// Every plan's score for each sample of `batch` under the current model, `[len][plans]`
+    /// flat, computed without an autodiff graph: before an update, the scores of the network
+    /// that acted, from which the trainer finds the plan each choice draw picked and its
+    /// probability (`ppo.plan_choice = "sampled"`).
+    pub fn scores(&self, batch: &Minibatch) -> Result<Vec<f32>, ShapeError> {
+        self.check_shape(batch)?;
+        if batch.is_empty() {
+            return Ok(vec![]);
+        }
+        let (images, ego, ..) = batch.shard(0..batch.len(), self.side, &self.device);
+        let plans = self.model.plans();
+        let head = self.model.valid().forward(images.inner(), ego.map(Tensor::inner)).head;
+        let b = batch.len();
+        let scores = head.slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
+        Ok(scores.into_data().try_to_vec::<f32>().unwrap_or_default())
+    }
+
+    fn check_shape(&self, batch: &Minibatch) -> Result<(), ShapeError> {
+        let n = batch.len();
+        let per_sample = 3 * self.side * self.side;
+        if batch.images.len() != n * per_sample {
+            return Err(ShapeError { samples: n, input: "image", values: batch.images.len(), per_sample });
+        }
+        let ego_inputs = self.model.ego_inputs();
+        if batch.ego.len() != n * ego_inputs {
+            return Err(ShapeError { samples: n, input: "ego", values: batch.ego.len(), per_sample: ego_inputs });
+        }
+        Ok(())
+    }
+
     /// One Adam step on the gradient of `batch`'s loss; returns the loss by part. An empty
     /// minibatch changes nothing.
     pub fn step(&mut self, batch: &Minibatch, s: StepSettings) -> Result<StepLoss, ShapeError> {
@@ -242,14 +303,7 @@ impl Learner {
     /// summed over the shards in shard order, and the loss by part.
     pub fn gradients(&self, batch: &Minibatch, s: StepSettings) -> Result<(GradientsParams, StepLoss), ShapeError> {
         let n = batch.len();
-        let per_sample = 3 * self.side * self.side;
-        if batch.images.len() != n * per_sample {
-            return Err(ShapeError { samples: n, input: "image", values: batch.images.len(), per_sample });
-        }
-        let ego_inputs = self.model.ego_inputs();
-        if batch.ego.len() != n * ego_inputs {
-            return Err(ShapeError { samples: n, input: "ego", values: batch.ego.len(), per_sample: ego_inputs });
-        }
+        self.check_shape(batch)?;
         if n == 0 {
             return Ok((GradientsParams::new(), StepLoss::default()));
         }
@@ -259,7 +313,8 @@ impl Learner {
             let weight = rows.len() as f32 / n as f32;
             // Its own autodiff graph, so shards do not contend for one graph's lock.
             let model = model.fork(device);
-            let (images, ego, t, expert, driven) = batch.shard(rows, side, device);
+            let b = rows.len();
+            let (images, ego, t, expert, driven, chosen) = batch.shard(rows, side, device);
             // On the inner backend: a constant to the loss, and no autodiff graph to keep. Not
             // in critic-only steps, whose loss has no policy term.
             let anchored = anchor
@@ -279,10 +334,19 @@ impl Learner {
                 let std = out.log_std.clone().detach().exp().unsqueeze_dim::<2>(0);
                 ((out.mean.clone() - anchor_mean) / std).square().mean().mul_scalar(0.5 * w)
             });
+            let choice = chosen.filter(|_| plans > 1).map(|(plan, old_log_prob)| {
+                let scores = out.head.clone().slice([0..b, plans * ACTION_DIM..plans * (ACTION_DIM + 1)]);
+                let log_p = log_softmax(scores, 1);
+                let entropy = (log_p.clone().exp() * log_p.clone()).sum_dim(1).mean().neg();
+                ChoiceTerms { log_prob: log_p.gather(1, plan), old_log_prob, entropy }
+            });
             let imitate = expert.filter(|_| s.imitation_weight > 0.0 && !s.critic_only);
             let bc = imitate.map(|e| imitation_loss(out.mean.clone(), out.log_std.clone(), e));
-            let mut loss =
-                if s.critic_only { value_only_loss(out, t) } else { ppo_loss(out, t, s.epsilon, s.beta, s.ratio) };
+            let mut loss = if s.critic_only {
+                value_only_loss(out, t)
+            } else {
+                ppo_loss(out, t, s.epsilon, s.beta, s.ratio, choice)
+            };
             if let Some(term) = anchor_term {
                 loss.total = loss.total + term;
             }

@@ -47,7 +47,7 @@ pub mod run;
 pub mod schedule;
 pub mod trainer;
 
-pub use config::{PpoConfig, Preset, TrainConfig};
+pub use config::{PlanChoice, PpoConfig, Preset, TrainConfig};
 pub use model::{ActorCritic, ActorCriticOutput};
 pub use rollout::{InProcess, Rollout};
 pub use trainer::{UpdateMetrics, train, train_with};

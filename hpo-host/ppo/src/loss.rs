@@ -32,6 +32,18 @@ pub struct Targets {
     pub old_values: Tensor<1>,
 }
 
+/// The plan choice as an action (`ppo.plan_choice = "sampled"`): the log-probability of the
+/// plan each sample chose, now and when acting, `[batch, 1]`, and the choice's entropy
+/// (mean over the batch).
+pub struct ChoiceTerms {
+    /// log P(chosen plan) under the current network.
+    pub log_prob: Tensor<2>,
+    /// log P(chosen plan) when acting.
+    pub old_log_prob: Tensor<2>,
+    /// −Σ P·log P over the plans, averaged over the batch.
+    pub entropy: Tensor<1>,
+}
+
 /// The scalar loss and its parts (the parts detached, for metrics).
 pub struct PpoLoss {
     /// L_π + ½·L_v − β·H, to differentiate.
@@ -83,10 +95,24 @@ pub fn imitation_loss(mean: Tensor<2>, log_std: Tensor<1>, expert: Tensor<2>) ->
     ((expert - mean) / std).square().mean().mul_scalar(0.5)
 }
 
-/// The PPO loss for one minibatch.
-pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mode: RatioMode) -> PpoLoss {
+/// The PPO loss for one minibatch. With `choice`, the plan choice's log-ratio is one more
+/// column beside the knots' (ML-Agents concatenates a hybrid action's discrete and
+/// continuous log-probabilities the same way) and its entropy adds to the bonus.
+pub fn ppo_loss(
+    out: ActorCriticOutput,
+    t: Targets,
+    epsilon: f32,
+    beta: f32,
+    mode: RatioMode,
+    choice: Option<ChoiceTerms>,
+) -> PpoLoss {
     let logp = log_prob(t.actions, out.mean, out.log_std.clone());
-    let log_ratio = logp - t.old_log_prob;
+    let mut log_ratio = logp - t.old_log_prob;
+    let mut choice_entropy = None;
+    if let Some(c) = choice {
+        log_ratio = Tensor::cat(vec![log_ratio, c.log_prob - c.old_log_prob], 1);
+        choice_entropy = Some(c.entropy);
+    }
     let adv = t.advantages.unsqueeze_dim::<2>(1);
     let (ratio, adv) = match mode {
         RatioMode::PerDimension => (log_ratio.clone().exp(), adv),
@@ -101,7 +127,10 @@ pub fn ppo_loss(out: ActorCriticOutput, t: Targets, epsilon: f32, beta: f32, mod
     let value = (t.returns.clone() - v).square().max_pair((t.returns - v_clipped).square()).mean();
 
     // Gaussian entropy per dimension: ½·ln(2πe) + log σ, summed over dimensions.
-    let entropy = (out.log_std + (HALF_LN_TAU + 0.5)).sum();
+    let mut entropy = (out.log_std + (HALF_LN_TAU + 0.5)).sum();
+    if let Some(h) = choice_entropy {
+        entropy = entropy + h;
+    }
     let total = policy.clone() + value.clone().mul_scalar(0.5) - entropy.clone().mul_scalar(beta);
 
     // The metrics need no gradient: on detached tensors they stay out of the autodiff graph.

@@ -5,7 +5,6 @@
 //! transport, for hardware-in-the-loop). Both must give bit-identical experience for a seed.
 
 use egodrive_runtime::{Mode, Runtime};
-use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::{Command, Observation};
 use egodrive_sim::{AgentStep, SimConfig, VecEnv, World};
 
@@ -33,13 +32,14 @@ pub trait Rollout {
         None
     }
 
-    /// One decision for every agent: the runtime acts in sampled mode on the current
-    /// observation with `noise[i]`, the world executes the commands. Returns the commands
-    /// (with the policy outputs the trainer learns from) and each agent's step.
+    /// One decision for every agent: the runtime acts on the current observation in
+    /// `modes[i]` (sampled, with the trainer's draws), the world executes the commands.
+    /// Returns the commands (with the policy outputs the trainer learns from) and each
+    /// agent's step.
     fn act_and_step(
         &mut self,
         policy: &mut Runtime<'_>,
-        noise: &[[f32; ACTION_DIM]],
+        modes: &[Mode],
     ) -> Result<(&[Command], &[AgentStep]), TrainError>;
 }
 
@@ -85,10 +85,10 @@ impl Rollout for InProcess {
     fn act_and_step(
         &mut self,
         policy: &mut Runtime<'_>,
-        noise: &[[f32; ACTION_DIM]],
+        modes: &[Mode],
     ) -> Result<(&[Command], &[AgentStep]), TrainError> {
-        for ((obs, cmd), z) in self.env.observations().iter().zip(self.commands.iter_mut()).zip(noise) {
-            policy.step(obs, Mode::Sampled(*z), obs.header.timestamp_ns, cmd);
+        for ((obs, cmd), mode) in self.env.observations().iter().zip(self.commands.iter_mut()).zip(modes) {
+            policy.step(obs, *mode, obs.header.timestamp_ns, cmd);
         }
         self.steps.clear();
         self.steps.extend_from_slice(self.env.step(&self.commands)?);

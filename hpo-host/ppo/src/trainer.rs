@@ -10,10 +10,18 @@
 //! - a final minibatch smaller than half a batch is dropped;
 //! - a network of three plans (`network.plans = 3`): the ratio is that of the plan the runtime
 //!   drove, its best-scoring one or the one it swapped in around an obstacle, found as the plan
-//!   nearest the knots the command carries (`model::driven_plan`); the scores get no gradient
-//!   (the runtime's choice has no probability in the surrogate), so a fresh network's keep
-//!   plan stays first (`ActorCritic::with_manoeuvres`) and a fine-tuned one keeps the scores it
-//!   was fitted with.
+//!   nearest the knots the command carries (`model::driven_plan`). By default the runtime
+//!   drives the best-scoring plan, a choice with no probability, and the scores get no
+//!   gradient, so a fresh network's keep plan stays first (`ActorCritic::with_manoeuvres`)
+//!   and a fine-tuned one keeps the scores it was fitted with. With
+//!   `ppo.plan_choice = "sampled"` the runtime draws the plan from softmax of the scores by
+//!   the trainer's uniform draw (held from decision to decision, `ppo.choice_correlation`);
+//!   before the update the trainer finds from the acting network's scores the plan each
+//!   draw picked and its probability (`choose_plans`), and the learner adds that choice's
+//!   ratio as a 13th column of the per-dimension surrogate and its entropy to the bonus, as
+//!   ML-Agents does for a hybrid action. The knots' ratio stays that of the plan driven,
+//!   which differs from the one drawn where the runtime swapped a blocked plan out (the
+//!   swap is then part of the world the choice acted in).
 
 use burn::prelude::*;
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
@@ -26,8 +34,8 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use crate::buffer::{Boundary, Experience, Segmenter, Step, normalise_advantages};
-use crate::config::TrainConfig;
-use crate::exploration::ExplorationNoise;
+use crate::config::{PlanChoice, TrainConfig};
+use crate::exploration::{ChoiceDraws, ExplorationNoise};
 use crate::imitation::Expert;
 use crate::learner::{Learner, Minibatch, StepSettings};
 use crate::model::ActorCritic;
@@ -121,6 +129,49 @@ pub struct Checkpoint {
     pub weights: Vec<u8>,
     /// The best update's weights.
     pub best_policy: Vec<u8>,
+}
+
+/// Mixed into the stream seed for the choice draws' generator.
+const CHOICE_STREAM: u64 = 0x636f_6963_655f_7631;
+
+/// For each step of `buffer` with a choice draw: the plan the runtime picked with it and that
+/// plan's log-probability, from the scores of the network that acted (the learner's, before
+/// the update), by the runtime's own rule (`egodrive_runtime::policy::drawn_plan`).
+fn choose_plans(
+    learner: &Learner,
+    buffer: &mut [Experience],
+    side: usize,
+    chunk: usize,
+    plans: usize,
+) -> Result<(), TrainError> {
+    let mut other = 0usize;
+    for part in buffer.chunks_mut(chunk.max(1)) {
+        let mut batch = Minibatch::with_capacity(part.len(), side);
+        for e in part.iter() {
+            let st = &e.step;
+            batch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
+            batch.push_ego(&st.ego);
+        }
+        let scores = learner.scores(&batch)?;
+        for (e, row) in part.iter_mut().zip(scores.chunks(plans.max(1))) {
+            e.step.chosen = e.step.choice.map(|u| choice_of(row, u));
+            if e.step.chosen.is_some_and(|(plan, _)| plan != egodrive_runtime::policy::best_plan(row) as usize) {
+                other += 1;
+            }
+        }
+    }
+    log::info!("plan choice: {other} of {} decisions drew a plan other than the best-scoring one", buffer.len());
+    Ok(())
+}
+
+/// The plan a choice draw `u` picks under `scores`, by the runtime's rule
+/// (`egodrive_runtime::policy::drawn_plan`), and its log-probability under softmax(`scores`).
+pub fn choice_of(scores: &[f32], u: f32) -> (usize, f32) {
+    let plan = egodrive_runtime::policy::drawn_plan(scores, u) as usize;
+    let top = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let log_total = scores.iter().map(|s| f64::from(s - top).exp()).sum::<f64>().ln();
+    let log_prob = f64::from(scores.get(plan).copied().unwrap_or(top) - top) - log_total;
+    (plan, log_prob as f32)
 }
 
 /// The seed of the simulator and noise streams of a run resumed at `update`.
@@ -338,6 +389,11 @@ pub fn train_with(
     let mut policy_bytes = export(learner.model(), start)?;
     // Carried across updates: an episode's noise does not restart at an update boundary.
     let mut noise = ExplorationNoise::new(n, p.noise_correlation).with_knot_correlation(p.knot_noise_length);
+    // The choice draws come from a stream of their own, so a run that does not sample its
+    // plan draws exactly what it did before the option existed.
+    let sample_choice = several_plans && p.plan_choice == PlanChoice::Sampled;
+    let mut choices = ChoiceDraws::new(n, p.choice_correlation);
+    let mut choice_rng = ChaCha8Rng::seed_from_u64(stream_seed ^ CHOICE_STREAM);
     let mut expert = cfg.imitation.as_ref().map(|i| Expert::new(i.expert(), cfg.sim.trajectory));
     if expert.is_some() && rollout.world().is_none() {
         return Err(TrainError::ImitationNeedsWorld);
@@ -366,7 +422,20 @@ pub fn train_with(
                 (Some(e), Some(world)) => (0..n).map(|i| Some(e.label(world, i))).collect(),
                 _ => vec![None; n],
             };
-            let (cmds, steps) = rollout.act_and_step(&mut rt, noise.next(&mut rng))?;
+            let eps = noise.next(&mut rng);
+            let drawn: Vec<Option<f32>> = match sample_choice {
+                true => choices.next(&mut choice_rng).iter().copied().map(Some).collect(),
+                false => vec![None; n],
+            };
+            let modes: Vec<Mode> = eps
+                .iter()
+                .zip(&drawn)
+                .map(|(z, u)| match u {
+                    Some(choice) => Mode::SampledChoice { noise: *z, choice: *choice },
+                    None => Mode::Sampled(*z),
+                })
+                .collect();
+            let (cmds, steps) = rollout.act_and_step(&mut rt, &modes)?;
             let (cmds, steps) = (cmds.to_vec(), steps.to_vec());
             env_steps += n as u64;
             for (i, (((st, (input, ego)), cmd), expert_action)) in
@@ -395,6 +464,7 @@ pub fn train_with(
                 };
                 if st.done() {
                     noise.restart(i);
+                    choices.restart(i);
                     returns.push(st.episode_return);
                     lengths.push(st.episode_steps as f32);
                 }
@@ -408,11 +478,16 @@ pub fn train_with(
                     value: c.value,
                     reward: learning_reward(st.reward, cmd.safety.flags, p.corridor_penalty),
                     expert_action,
+                    choice: drawn.get(i).copied().flatten(),
+                    chosen: None,
                 };
                 seg.push(i, step, boundary, next_value, &mut buffer);
             }
         }
         normalise_advantages(&mut buffer);
+        if sample_choice {
+            choose_plans(&learner, &mut buffer, side, p.batch_size, cfg.network.plans as usize)?;
+        }
         let (lr_now, beta_now, eps_now) = (lr.at(update as u64), beta.at(update as u64), eps.at(update as u64));
         let settings = StepSettings {
             learning_rate: lr_now,
@@ -438,6 +513,9 @@ pub fn train_with(
                     minibatch.push_ego(&st.ego);
                     if several_plans {
                         minibatch.push_driven(&st.mean);
+                    }
+                    if let Some((plan, log_prob)) = st.chosen {
+                        minibatch.push_chosen(plan, log_prob);
                     }
                     if let Some(a) = &st.expert_action {
                         minibatch.push_expert_action(a);

@@ -15,7 +15,7 @@ use egodrive_ppo::loss::RatioMode;
 use egodrive_ppo::rollout::{InProcess, Rollout};
 use egodrive_ppo::trainer::{TrainError, train_with};
 use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};
-use egodrive_runtime::{Runtime, expand};
+use egodrive_runtime::{Mode, Runtime, expand};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Observation, TensorKind, WeightFile};
@@ -236,9 +236,9 @@ impl Rollout for NoWorld {
     fn act_and_step(
         &mut self,
         policy: &mut Runtime<'_>,
-        noise: &[[f32; ACTION_DIM]],
+        modes: &[Mode],
     ) -> Result<(&[Command], &[AgentStep]), TrainError> {
-        self.0.act_and_step(policy, noise)
+        self.0.act_and_step(policy, modes)
     }
 }
 

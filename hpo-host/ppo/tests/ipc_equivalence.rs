@@ -7,7 +7,7 @@ use egodrive_ipc::{Domain, RuntimeSettings};
 use egodrive_ppo::ipc::{IpcOptions, IpcRollout};
 mod common;
 
-use egodrive_ppo::{TrainConfig, UpdateMetrics, train, train_with};
+use egodrive_ppo::{PlanChoice, TrainConfig, UpdateMetrics, train, train_with};
 
 #[path = "../../../tests/support/spawned_binaries.rs"]
 mod spawned_binaries;
@@ -46,21 +46,37 @@ fn bits(m: &UpdateMetrics) -> Vec<u64> {
 
 #[test]
 fn issue7_ipc_training_matches_in_process_bit_for_bit() {
-    let cfg = tiny();
-    let in_process = train(&cfg, |_| {}).expect("in-process training");
-    let domain: Domain = format!("eq{}", std::process::id()).parse().unwrap();
-    let mut opts = IpcOptions::new(domain);
-    opts.bin_dir = Some(bin_dir().clone());
-    opts.timeout = Duration::from_secs(60);
-    let settings = RuntimeSettings { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
-    let mut rollout = IpcRollout::new(&cfg.sim, settings, &opts).expect("starting sim and node");
-    let over_ipc = train_with(&cfg, &mut rollout, None, |_, _| {}).expect("training over iceoryx2");
-    drop(rollout);
-    assert_eq!(in_process.metrics.len(), 3);
-    assert_eq!(over_ipc.metrics.len(), in_process.metrics.len());
-    for (a, b) in in_process.metrics.iter().zip(&over_ipc.metrics) {
-        assert_eq!(bits(a), bits(b), "update {} differs:\n in-process {a:?}\n ipc        {b:?}", a.update);
+    // The default network, and one of three plans whose choice the runtime draws
+    // (`ppo.plan_choice = "sampled"`: the draw travels in `NoiseV1` with its flag).
+    let mut drawn = tiny();
+    drawn.network.plans = 3;
+    drawn.ppo.plan_choice = PlanChoice::Sampled;
+    for (name, cfg) in [("one plan", tiny()), ("three plans, choice drawn", drawn)] {
+        let in_process = train(&cfg, |_| {}).expect("in-process training");
+        let domain: Domain = format!("eq{}{}", std::process::id(), cfg.network.plans).parse().unwrap();
+        let mut opts = IpcOptions::new(domain);
+        opts.bin_dir = Some(bin_dir().clone());
+        opts.timeout = Duration::from_secs(60);
+        let settings = RuntimeSettings { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+        let mut rollout = IpcRollout::new(&cfg.sim, settings, &opts).expect("starting sim and node");
+        let over_ipc = train_with(&cfg, &mut rollout, None, |_, _| {}).expect("training over iceoryx2");
+        drop(rollout);
+        assert_eq!(in_process.metrics.len(), 3);
+        assert_eq!(over_ipc.metrics.len(), in_process.metrics.len());
+        for (a, b) in in_process.metrics.iter().zip(&over_ipc.metrics) {
+            assert_eq!(bits(a), bits(b), "{name}: update {} differs:\n in-process {a:?}\n ipc        {b:?}", a.update);
+        }
+        assert!(in_process.metrics.iter().any(|m| m.episodes > 0), "{name}: the config must end episodes");
+        assert_eq!(in_process.final_policy, over_ipc.final_policy, "{name}");
+        if cfg.ppo.plan_choice == PlanChoice::Sampled {
+            // Not vacuous: drawing the choice changes the run, so a node that drove the
+            // best-scoring plan instead would have been caught above.
+            let best = TrainConfig {
+                ppo: egodrive_ppo::PpoConfig { plan_choice: PlanChoice::Best, ..cfg.ppo.clone() },
+                ..cfg.clone()
+            };
+            let best = train(&best, |_| {}).expect("in-process training, best plan");
+            assert_ne!(best.final_policy, in_process.final_policy, "the drawn choice changed nothing");
+        }
     }
-    assert!(in_process.metrics.iter().any(|m| m.episodes > 0), "the config must end episodes");
-    assert_eq!(in_process.final_policy, over_ipc.final_policy);
 }

@@ -58,7 +58,7 @@ fn sharded_gradients_equal_the_whole_minibatchs_and_repeat_bit_for_bit() {
         old_values: Tensor::from_data(TensorData::new(val.clone(), [b]), &device),
     };
     let x = Tensor::<4>::from_data(TensorData::new(images, [b, 3, side, side]), &device);
-    let whole = ppo_loss(model.forward(x, None), t, settings.epsilon, settings.beta, settings.ratio);
+    let whole = ppo_loss(model.forward(x, None), t, settings.epsilon, settings.beta, settings.ratio, None);
     let whole_parts = [whole.policy, whole.value, whole.entropy, whole.approx_kl, whole.clip_fraction];
     let oracle = sgd(GradientsParams::from_grads(whole.total.backward(), &model));
     let before = export(&model);

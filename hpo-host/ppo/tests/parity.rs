@@ -120,7 +120,7 @@ fn matmul_convolutions_match_burns_conv2d_in_value_and_gradient() {
 
         // One plain SGD step of learning rate 1 per path: weights before minus after is the gradient.
         let stepped = |out| {
-            let loss = ppo_loss(out, targets(), 0.2, 1e-3, RatioMode::PerDimension);
+            let loss = ppo_loss(out, targets(), 0.2, 1e-3, RatioMode::PerDimension, None);
             let grads = GradientsParams::from_grads(loss.total.backward(), &model);
             export(&SgdConfig::new().init().step(1.0, model.clone(), grads))
         };

@@ -133,6 +133,105 @@ fn a_network_of_three_plans_rates_the_plan_the_runtime_drove() {
 }
 
 #[test]
+fn a_sampled_plan_choice_is_an_action_ppo_learns() {
+    // `ppo.plan_choice = "sampled"`: the runtime draws the plan from softmax of the scores by
+    // the trainer's uniform draw. The trainer must find the plan each draw picked from the
+    // network's scores, rate it with ratio 1 before any step, and an advantage for a choice
+    // must raise that choice's probability (with the best plan driven, the scores get no
+    // gradient at all).
+    let device = Device::flex().autodiff();
+    let shape = egodrive_shared::NetworkShape { plans: 3, ..support::SMALL };
+    let lateral_range = egodrive_shared::TrajectoryConfig::default().lateral_range;
+    let model = ActorCritic::init(&shape, 4, &device).with_manoeuvres(lateral_range).with_log_std(-3.0, &device);
+    let bytes = AlignedBytes::from_slice(&model.to_weight_file(&shape, &PolicyMetadata::default()).unwrap());
+    let mut rt = Runtime::new(&bytes, RuntimeConfig::default()).unwrap();
+    let cam = CameraModel::default();
+    let draws = [0.05f32, 0.3, 0.5, 0.62, 0.7, 0.8, 0.9, 0.97];
+    let mut batch = Minibatch::with_capacity(draws.len(), 42);
+    let (mut driven, mut xs) = (vec![], vec![]);
+    for (i, u) in draws.iter().enumerate() {
+        // Open road, so that no plan is stopped and swapped: the plan driven is the one drawn.
+        let obs = support::observation(support::road_scene(&cam, None), 8.0 + i as f32 * 0.25);
+        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
+        let mut cmd = Command::default();
+        rt.step(&obs, Mode::SampledChoice { noise, choice: *u }, obs.header.timestamp_ns, &mut cmd);
+        assert!(!cmd.safety.flags.contains(egodrive_shared::SafetyRule::OtherPlan));
+        let p = &cmd.policy;
+        batch.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, 0.0, 0.0, p.value);
+        batch.push_driven(&p.mean);
+        driven.push(p.mean);
+        xs.extend(input(&obs, 2));
+    }
+    let learner = Learner::new(model.clone(), 1e-8, 1, 42, &device);
+    let scores = learner.scores(&batch).unwrap();
+    let chosen: Vec<(usize, f32)> = scores.chunks(3).zip(draws).map(|(s, u)| trainer::choice_of(s, u)).collect();
+    // The runtime drove the plan found: its knots are that plan's, to the forward passes'
+    // agreement.
+    let x = Tensor::<4>::from_data(TensorData::new(xs, [draws.len(), 3, 42, 42]), &device);
+    let head: Vec<f32> = model.forward(x, None).head.into_data().try_to_vec::<f32>().unwrap();
+    let width = head.len() / draws.len();
+    for (i, ((plan, _), knots)) in chosen.iter().zip(&driven).enumerate() {
+        let row = &head[i * width..(i + 1) * width];
+        let of_plan = &row[plan * 12..(plan + 1) * 12];
+        let gap = of_plan.iter().zip(knots).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(gap < 1e-4, "sample {i}: plan {plan} is {gap} from the knots driven");
+    }
+    let plans: std::collections::BTreeSet<usize> = chosen.iter().map(|c| c.0).collect();
+    println!("choices {:?}", chosen);
+    assert!(plans.len() >= 2, "the draws picked one plan only: {chosen:?}");
+    // Reward the change to the left (plan 1) wherever it was drawn, and nothing else.
+    let (mut rewarded, mut unrated) =
+        (Minibatch::with_capacity(draws.len(), 42), Minibatch::with_capacity(draws.len(), 42));
+    for (i, u) in draws.iter().enumerate() {
+        let obs = support::observation(support::road_scene(&cam, None), 8.0 + i as f32 * 0.25);
+        let (plan, log_prob) = chosen[i];
+        let mut cmd = Command::default();
+        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
+        rt.step(&obs, Mode::SampledChoice { noise, choice: *u }, obs.header.timestamp_ns, &mut cmd);
+        let p = &cmd.policy;
+        let advantage = if plan == 1 { 1.0 } else { -1.0 };
+        for b in [&mut rewarded, &mut unrated] {
+            b.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, advantage, 0.0, p.value);
+            b.push_driven(&p.mean);
+        }
+        rewarded.push_chosen(plan, log_prob);
+    }
+    let settings = StepSettings {
+        learning_rate: 1e-3,
+        epsilon: 0.2,
+        beta: 0.0,
+        ratio: RatioMode::PerDimension,
+        critic_only: false,
+        imitation_weight: 0.0,
+    };
+    let first = learner.gradients(&rewarded, settings).unwrap().1;
+    println!("first step: approx KL {:e}, clip fraction {}", first.approx_kl, first.clip_fraction);
+    assert!(first.approx_kl.abs() < 1e-5 && first.clip_fraction == 0.0, "{first:?}");
+    let p_left = |l: &Learner| {
+        let s = l.scores(&rewarded).unwrap();
+        s.chunks(3)
+            .map(|r| {
+                let z: f32 = r.iter().map(|v| v.exp()).sum();
+                r[1].exp() / z
+            })
+            .sum::<f32>()
+            / draws.len() as f32
+    };
+    let before = p_left(&learner);
+    let moved = |batch: &Minibatch| {
+        let mut l = Learner::new(model.clone(), 1e-8, 1, 42, &device);
+        for _ in 0..10 {
+            l.step(batch, StepSettings { learning_rate: 1e-2, ..settings }).unwrap();
+        }
+        p_left(&l) - before
+    };
+    let (rated, without) = (moved(&rewarded), moved(&unrated));
+    println!("P(change left) {before}: +{rated} rated as a choice, {without:+} without");
+    // The clip stops the rise at a ratio of 1 + ε = 1.2 per sample.
+    assert!(rated > 0.02 && rated > 5.0 * without.abs(), "P(change left) {before}: {rated:+}, without {without:+}");
+}
+
+#[test]
 fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
     let device = Device::flex().autodiff();
     let shape = support::SMALL;
@@ -157,13 +256,14 @@ fn one_adam_step_lowers_the_loss_on_a_fixed_batch() {
         returns: Tensor::from_data(TensorData::new(vec![1.0f32; 8], [b]), &device),
         old_values: Tensor::from_inner(old.value.clone()),
     };
-    let first = ppo_loss(model.forward(x.clone(), None), targets(), 0.2, 1e-3, RatioMode::PerDimension);
+    let first = ppo_loss(model.forward(x.clone(), None), targets(), 0.2, 1e-3, RatioMode::PerDimension, None);
     assert!(first.clip_fraction == 0.0 && first.approx_kl.abs() < 1e-6, "ratio 1 before any update");
     let before = first.total.clone().into_scalar::<f32>();
     let grads = GradientsParams::from_grads(first.total.backward(), &model);
     model = optim.step(3e-4, model, grads);
-    let after =
-        ppo_loss(model.forward(x, None), targets(), 0.2, 1e-3, RatioMode::PerDimension).total.into_scalar::<f32>();
+    let after = ppo_loss(model.forward(x, None), targets(), 0.2, 1e-3, RatioMode::PerDimension, None)
+        .total
+        .into_scalar::<f32>();
     println!("loss {before} → {after}");
     assert!(after < before);
 }
