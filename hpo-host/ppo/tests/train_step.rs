@@ -148,7 +148,7 @@ fn a_sampled_plan_choice_is_an_action_ppo_learns() {
     let cam = CameraModel::default();
     let draws = [0.05f32, 0.3, 0.5, 0.62, 0.7, 0.8, 0.9, 0.97];
     let mut batch = Minibatch::with_capacity(draws.len(), 42);
-    let (mut driven, mut xs) = (vec![], vec![]);
+    let (mut driven, mut xs, mut acted) = (vec![], vec![], vec![]);
     for (i, u) in draws.iter().enumerate() {
         // Open road, so that no plan is stopped and swapped: the plan driven is the one drawn.
         let obs = support::observation(support::road_scene(&cam, None), 8.0 + i as f32 * 0.25);
@@ -161,6 +161,7 @@ fn a_sampled_plan_choice_is_an_action_ppo_learns() {
         batch.push_driven(&p.mean);
         driven.push(p.mean);
         xs.extend(input(&obs, 2));
+        acted.push((trainer::network_input(&obs, 2), *p));
     }
     let learner = Learner::new(model.clone(), 1e-8, 1, 42, &device);
     let scores = learner.scores(&batch).unwrap();
@@ -182,19 +183,13 @@ fn a_sampled_plan_choice_is_an_action_ppo_learns() {
     // Reward the change to the left (plan 1) wherever it was drawn, and nothing else.
     let (mut rewarded, mut unrated) =
         (Minibatch::with_capacity(draws.len(), 42), Minibatch::with_capacity(draws.len(), 42));
-    for (i, u) in draws.iter().enumerate() {
-        let obs = support::observation(support::road_scene(&cam, None), 8.0 + i as f32 * 0.25);
-        let (plan, log_prob) = chosen[i];
-        let mut cmd = Command::default();
-        let noise: [f32; 12] = core::array::from_fn(|k| ((i * 12 + k) as f32 * 0.7).sin());
-        rt.step(&obs, Mode::SampledChoice { noise, choice: *u }, obs.header.timestamp_ns, &mut cmd);
-        let p = &cmd.policy;
-        let advantage = if plan == 1 { 1.0 } else { -1.0 };
+    for ((input, p), (plan, log_prob)) in acted.iter().zip(&chosen) {
+        let advantage = if *plan == 1 { 1.0 } else { -1.0 };
         for b in [&mut rewarded, &mut unrated] {
-            b.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, advantage, 0.0, p.value);
+            b.push(input, &p.raw_action, &p.log_prob, advantage, 0.0, p.value);
             b.push_driven(&p.mean);
         }
-        rewarded.push_chosen(plan, log_prob);
+        rewarded.push_chosen(*plan, *log_prob);
     }
     let settings = StepSettings {
         learning_rate: 1e-3,
@@ -227,7 +222,6 @@ fn a_sampled_plan_choice_is_an_action_ppo_learns() {
     };
     let (rated, without) = (moved(&rewarded), moved(&unrated));
     println!("P(change left) {before}: +{rated} rated as a choice, {without:+} without");
-    // The clip stops the rise at a ratio of 1 + ε = 1.2 per sample.
     assert!(rated > 0.02 && rated > 5.0 * without.abs(), "P(change left) {before}: {rated:+}, without {without:+}");
 }
 
