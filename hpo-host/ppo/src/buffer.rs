@@ -98,6 +98,11 @@ impl Segmenter {
         self.open.get(agent).map_or(0, Vec::len)
     }
 
+    /// The steps held in open segments, which the next update's buffer will take.
+    pub fn open_steps_mut(&mut self) -> impl Iterator<Item = &mut Step> {
+        self.open.iter_mut().flatten()
+    }
+
     /// Steps held in open segments.
     pub fn pending(&self) -> usize {
         self.open.iter().map(Vec::len).sum()

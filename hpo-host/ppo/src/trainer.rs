@@ -134,33 +134,36 @@ pub struct Checkpoint {
 /// Mixed into the stream seed for the choice draws' generator.
 const CHOICE_STREAM: u64 = 0x636f_6963_655f_7631;
 
-/// For each step of `buffer` with a choice draw: the plan the runtime picked with it and that
-/// plan's log-probability, from the scores of the network that acted (the learner's, before
-/// the update), by the runtime's own rule (`egodrive_runtime::policy::drawn_plan`).
-fn choose_plans(
+/// For each of `steps` with a choice draw and no choice found yet: the plan the runtime picked
+/// with it and that plan's log-probability, from the scores of the network that acted (the
+/// learner's, before the update), by the runtime's own rule
+/// (`egodrive_runtime::policy::drawn_plan`). The trainer passes the update's buffer and the
+/// steps still in open segments, which the next update's buffer takes after the network has
+/// changed: each step's choice is found with the network that made it.
+fn choose_plans<'a>(
     learner: &Learner,
-    buffer: &mut [Experience],
+    steps: impl Iterator<Item = &'a mut Step>,
     side: usize,
     chunk: usize,
     plans: usize,
 ) -> Result<(), TrainError> {
+    let mut todo: Vec<&mut Step> = steps.filter(|st| st.choice.is_some() && st.chosen.is_none()).collect();
     let mut other = 0usize;
-    for part in buffer.chunks_mut(chunk.max(1)) {
+    for part in todo.chunks_mut(chunk.max(1)) {
         let mut batch = Minibatch::with_capacity(part.len(), side);
-        for e in part.iter() {
-            let st = &e.step;
-            batch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
+        for st in part.iter() {
+            batch.push(&st.input, &st.action, &st.log_prob, 0.0, 0.0, st.value);
             batch.push_ego(&st.ego);
         }
         let scores = learner.scores(&batch)?;
-        for (e, row) in part.iter_mut().zip(scores.chunks(plans.max(1))) {
-            e.step.chosen = e.step.choice.map(|u| choice_of(row, u));
-            if e.step.chosen.is_some_and(|(plan, _)| plan != egodrive_runtime::policy::best_plan(row) as usize) {
+        for (st, row) in part.iter_mut().zip(scores.chunks(plans.max(1))) {
+            st.chosen = st.choice.map(|u| choice_of(row, u));
+            if st.chosen.is_some_and(|(plan, _)| plan != egodrive_runtime::policy::best_plan(row) as usize) {
                 other += 1;
             }
         }
     }
-    log::info!("plan choice: {other} of {} decisions drew a plan other than the best-scoring one", buffer.len());
+    log::info!("plan choice: {other} of {} decisions drew a plan other than the best-scoring one", todo.len());
     Ok(())
 }
 
@@ -486,7 +489,8 @@ pub fn train_with(
         }
         normalise_advantages(&mut buffer);
         if sample_choice {
-            choose_plans(&learner, &mut buffer, side, p.batch_size, cfg.network.plans as usize)?;
+            let steps = buffer.iter_mut().map(|e| &mut e.step).chain(seg.open_steps_mut());
+            choose_plans(&learner, steps, side, p.batch_size, cfg.network.plans as usize)?;
         }
         let (lr_now, beta_now, eps_now) = (lr.at(update as u64), beta.at(update as u64), eps.at(update as u64));
         let settings = StepSettings {
