@@ -247,7 +247,7 @@ pub fn drawn_plan(scores: &[f32], u: f32) -> u8 {
             return k as u8;
         }
     }
-    // Rounding left the last boundary below u: the last plan with any probability.
+    // Rounding left the last boundary just below u: the last plan.
     scores.len().saturating_sub(1) as u8
 }
 
