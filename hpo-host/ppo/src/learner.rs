@@ -18,6 +18,7 @@ use burn::tensor::TensorData;
 use egodrive_shared::dims::ACTION_DIM;
 
 use burn::tensor::activation::log_softmax;
+use rayon::prelude::*;
 
 use crate::loss::{ChoiceTerms, RatioMode, Targets, imitation_loss, ppo_loss, value_only_loss};
 use crate::model::{ActorCritic, nearest_plan, plan_knots};
@@ -373,22 +374,13 @@ impl Learner {
             };
             (grads, parts)
         };
-        let results: Vec<(GradientsParams, StepLoss)> = match ranges.split_first() {
-            None => vec![],
-            Some((first, [])) => vec![shard(self.model.clone(), first.clone())],
-            Some((first, rest)) => std::thread::scope(|scope| {
-                let handles: Vec<_> = rest
-                    .iter()
-                    .map(|r| {
-                        let (model, r) = (self.model.clone(), r.clone());
-                        scope.spawn(move || shard(model, r))
-                    })
-                    .collect();
-                let mut all = vec![shard(self.model.clone(), first.clone())];
-                // A panicking shard is a bug in burn or here, not bad input: re-raise it.
-                all.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
-                all
-            }),
+        let results: Vec<(GradientsParams, StepLoss)> = match ranges.as_slice() {
+            [] => vec![],
+            [only] => vec![shard(self.model.clone(), only.clone())],
+            // On rayon's pool, whose threads persist: with a thread spawned for each step the
+            // quick network's two-shard step took 4.7 ms at the median against 3.6 on the pool
+            // (README, "Throughput now"). `collect` keeps the shard order.
+            many => many.par_iter().map(|r| shard(self.model.clone(), r.clone())).collect(),
         };
         let mut sum = GradientsAccumulator::<ActorCritic>::new();
         let mut loss = StepLoss::default();
