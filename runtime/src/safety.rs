@@ -77,6 +77,21 @@ pub struct SafetyCage {
 /// A stop the image demands: the distance to stop within, m, and the rule that demands it.
 type Stop = (f32, SafetyRule);
 
+/// What rule 3 made of a plan ([`SafetyCage::repair_limits`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LimitRepair {
+    /// The knots kept: the plan's own, or a blend of them and their smooth core.
+    knots: Knots,
+    /// The plan built from `knots`.
+    plan: Plan,
+    /// `plan` sampled.
+    trajectory: Trajectory,
+    /// Share of the plan kept, 1 for a plan within every limit, 0 for its core.
+    blend: f32,
+    /// The limits the plan as made violated; none when `blend` is 1.
+    violated: SafetyFlags,
+}
+
 /// How a trajectory was produced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
@@ -151,6 +166,44 @@ impl SafetyCage {
         flags
     }
 
+    /// Rule 3: `knots` as a plan from `v0` within every limit. A plan that violates one is
+    /// blended toward its smooth core ([`Knots::smoothed`]) by bisection on the share kept;
+    /// an error carrying the limits the plan violated where even the core violates them (the
+    /// cage then falls back to the minimum-risk manoeuvre).
+    fn repair_limits(&self, knots: &Knots, v0: f32) -> Result<LimitRepair, SafetyFlags> {
+        let cfg = &self.trajectory;
+        let plan = Plan::from_knots(knots, v0, cfg);
+        let trajectory = plan.sample();
+        let violated = self.limit_violations(&trajectory, v0);
+        if violated.is_empty() {
+            return Ok(LimitRepair { knots: *knots, plan, trajectory, blend: 1.0, violated });
+        }
+        let reference = knots.smoothed(v0, &self.limits, cfg);
+        let candidate = |lambda: f32| {
+            let k = knots.blend(&reference, lambda);
+            let p = Plan::from_knots(&k, v0, cfg);
+            let t = p.sample();
+            (k, p, t)
+        };
+        let (k0, p0, t0) = candidate(0.0);
+        if !self.limit_violations(&t0, v0).is_empty() {
+            return Err(violated);
+        }
+        let mut best = LimitRepair { knots: k0, plan: p0, trajectory: t0, blend: 0.0, violated };
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        for _ in 0..REPAIR_STEPS {
+            let mid = 0.5 * (lo + hi);
+            let (k, p, t) = candidate(mid);
+            if self.limit_violations(&t, v0).is_empty() {
+                lo = mid;
+                best = LimitRepair { knots: k, plan: p, trajectory: t, blend: mid, violated };
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(best)
+    }
+
     /// Rule 6: a controlled stop along the arc the car is on, at the MRM deceleration.
     pub fn minimum_risk(&self, ego: &EgoState) -> Trajectory {
         let l = &self.limits;
@@ -189,37 +242,16 @@ impl SafetyCage {
         let v0 = obs.ego.speed.max(0.0);
         let cfg = &self.trajectory;
         let knots = Knots::from_action(&clamped, cfg);
-        let mut plan = Plan::from_knots(&knots, v0, cfg);
-        let mut traj = plan.sample();
-        // The knots `plan` was built from.
-        let mut kept = knots;
-        report.blend = 1.0;
-        let violated = self.limit_violations(&traj, v0);
-        if !violated.is_empty() {
-            report.flags.0 |= violated.0;
-            let reference = knots.smoothed(v0, &self.limits, cfg);
-            let candidate = |lambda: f32| {
-                let k = knots.blend(&reference, lambda);
-                let p = Plan::from_knots(&k, v0, cfg);
-                let t = p.sample();
-                (k, p, t)
-            };
-            let (k0, p0, t0) = candidate(0.0);
-            if !self.limit_violations(&t0, v0).is_empty() {
+        let repair = match self.repair_limits(&knots, v0) {
+            Ok(repair) => repair,
+            Err(violated) => {
+                report.flags.0 |= violated.0;
                 return self.fallback(SafetyRule::LimitsUnsatisfiable, &obs.ego, report);
             }
-            let (mut lo, mut hi) = (0.0f32, 1.0f32);
-            (kept, plan, traj, report.blend) = (k0, p0, t0, 0.0);
-            for _ in 0..REPAIR_STEPS {
-                let mid = 0.5 * (lo + hi);
-                let (k, p, t) = candidate(mid);
-                if self.limit_violations(&t, v0).is_empty() {
-                    (lo, kept, plan, traj, report.blend) = (mid, k, p, t, mid);
-                } else {
-                    hi = mid;
-                }
-            }
-        }
+        };
+        report.flags.0 |= repair.violated.0;
+        report.blend = repair.blend;
+        let LimitRepair { knots: kept, mut plan, trajectory: mut traj, .. } = repair;
         let mut stop = self.stop_point(&traj, &obs.image, v0, obs.ego.accel);
         if let Some((_, SafetyRule::Corridor)) = stop
             && let Some((p, t, s)) = self.bend_into_corridor(&kept, &traj, obs)

@@ -266,15 +266,15 @@ pub fn ego_input(obs: &Observation, ego_inputs: usize) -> Vec<f32> {
     obs.ego.features().into_iter().take(ego_inputs).collect()
 }
 
-/// The imitation term's weight at `update`: 0 without imitation and during the critic
-/// warm-up, whose updates train the critic alone; the decay counts from the first update
-/// after it.
 /// The reward PPO learns from: the simulator's `reward`, less `corridor_penalty` where the
 /// cage's corridor rule acted on the command (`ppo.corridor_penalty`).
 fn learning_reward(reward: f32, safety: SafetyFlags, corridor_penalty: f32) -> f32 {
     if safety.contains(SafetyRule::Corridor) { reward - corridor_penalty } else { reward }
 }
 
+/// The imitation term's weight at `update`: 0 without imitation and during the critic
+/// warm-up, whose updates train the critic alone; the decay counts from the first update
+/// after it.
 fn imitation_weight(cfg: &TrainConfig, update: usize) -> f32 {
     let warmup = cfg.ppo.critic_warmup_updates;
     match &cfg.imitation {
