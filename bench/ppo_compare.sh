@@ -7,7 +7,8 @@
 # (stolen time) hits both; the summary compares medians of the per-minibatch medians.
 # UPDATES (default 3) sizes the end-to-end training probe of the first round (0: skip it).
 # BIN runs a given egodrive-hpo binary instead of building this tree's (to compare two builds
-# in one session); PRESETS (default "quick paper") picks the networks.
+# in one session); PRESETS (default "quick-ppo paper") picks the networks (quick-ppo is the
+# quick network with the paper's input: one plan, the image alone).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -17,11 +18,11 @@ if [ -z "${BIN:-}" ]; then
   cargo build --release -q -p egodrive-hpo --bin egodrive-hpo
   BIN=target/release/egodrive-hpo
 fi
-PRESETS=${PRESETS:-quick paper}
+PRESETS=${PRESETS:-quick-ppo paper}
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
 for preset in $PRESETS; do
-  if [ "$preset" = quick ]; then side=42; hidden=64; else side=84; hidden=256; fi
+  if [ "$preset" = quick-ppo ]; then side=42; hidden=64; else side=84; hidden=256; fi
   echo "== $preset (${side}x${side}, ${hidden}-unit heads, minibatch 256)"
   for round in $(seq 1 "$ROUNDS"); do
     updates=0
@@ -41,7 +42,7 @@ def runs(pattern):
     rows = [json.load(open(f)) for f in sorted(glob.glob(f"{out}/{pattern}.*.json"))]
     return [r.get("update", r) for r in rows]
 print("\nnetwork | burn 1 shard, ms | burn 2 shards, ms | PyTorch, ms | burn 2 shards / PyTorch (median; range over rounds)")
-for preset in ("quick", "paper"):
+for preset in ("quick-ppo", "paper"):
     one, two, torch = (runs(f"{preset}.{k}") for k in ("burn1", "burn2", "torch"))
     if not torch:
         continue

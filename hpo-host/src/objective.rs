@@ -78,7 +78,7 @@ pub enum ObjectiveError {
     #[error("the ppo-trainer objective needs exactly one of `preset` and `config`")]
     PpoTrainerSource,
     /// The PPO objective names a preset that does not exist.
-    #[error("unknown training preset {name:?} (quick, quick-trial, paper)")]
+    #[error("unknown training preset {name:?} (quick, quick-ppo, quick-trial, paper)")]
     UnknownTrainingPreset {
         /// The name given.
         name: String,
@@ -153,7 +153,7 @@ impl ObjectiveSpec {
             ObjectiveSpec::PpoTrainer { preset, config, timeout_s } => {
                 let source = match (preset, config) {
                     (Some(name), None) => {
-                        if !matches!(name.as_str(), "quick" | "quick-trial" | "paper") {
+                        if !matches!(name.as_str(), "quick" | "quick-ppo" | "quick-trial" | "paper") {
                             return Err(ObjectiveError::UnknownTrainingPreset { name: name.clone() });
                         }
                         vec!["--preset".to_owned(), name.clone()]

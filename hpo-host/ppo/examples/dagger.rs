@@ -73,18 +73,10 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 /// index, 2 in one of lower index).
 fn manoeuvre(world: &World, i: usize, plan: &Trajectory) -> (Manoeuvre, u8) {
     let (track, me) = (world.track(), &world.agents()[i]);
-    let (pose, end) = (me.vehicle.pose, plan.points[plan.points.len() - 1]);
-    let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
-    let f = track.project(pose.x + c * end.x - s * end.y, pose.y + s * end.x + c * end.y);
-    let (lane, target) = (track.nearest_lane(me.frenet.d), track.nearest_lane(f.d));
-    let which = match target.cmp(&lane) {
-        std::cmp::Ordering::Equal => 0,
-        std::cmp::Ordering::Greater => 1,
-        std::cmp::Ordering::Less => 2,
-    };
-    if target == lane {
+    let which = egodrive_ppo::dagger::plan_of(world, i, plan);
+    if which == 0 {
         (Manoeuvre::Keeping, which)
-    } else if (me.frenet.d - track.lane_offset(lane)).abs() < 0.5 {
+    } else if (me.frenet.d - track.lane_offset(track.nearest_lane(me.frenet.d))).abs() < 0.5 {
         (Manoeuvre::Beginning, which)
     } else {
         (Manoeuvre::Changing, which)
@@ -100,7 +92,7 @@ enum Manoeuvre {
 }
 
 fn config() -> TrainConfig {
-    let mut cfg = TrainConfig::preset(Preset::Quick);
+    let mut cfg = TrainConfig::preset(Preset::QuickPpo);
     match std::env::var("NET").as_deref() {
         Ok("paper") => cfg.network = NetworkShape::PAPER,
         Ok("84") => cfg.network.downsample = 1,

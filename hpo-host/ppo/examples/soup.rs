@@ -10,9 +10,6 @@
 //! cargo run --release -p egodrive-ppo --example soup -- runs/soup.policy runs/clone84-ego4/iter{2,3,4,5,6}.policy
 //! ```
 
-use egodrive_shared::weights::{AlignedBytes, PolicyMetadata, encode};
-use egodrive_shared::{TensorKind, WeightFile};
-
 type Error = Box<dyn std::error::Error>;
 
 fn main() -> Result<(), Error> {
@@ -21,41 +18,10 @@ fn main() -> Result<(), Error> {
     if inputs.is_empty() {
         return Err("soup OUT IN IN...: no input policies".into());
     }
-    let bytes: Vec<AlignedBytes> =
-        inputs.iter().map(|p| std::fs::read(p).map(|b| AlignedBytes::from_slice(&b))).collect::<Result<_, _>>()?;
-    let files: Vec<WeightFile> = bytes
-        .iter()
-        .zip(inputs)
-        .map(|(b, p)| WeightFile::parse(b.as_bytes()).map_err(|e| format!("{p}: {e:?}")))
-        .collect::<Result<_, _>>()?;
-    let shape = *files[0].shape();
-    if let Some(i) = files.iter().position(|f| *f.shape() != shape) {
-        return Err(format!("{} has another network shape than {}", inputs[i], inputs[0]).into());
-    }
-    let means: Vec<(TensorKind, Vec<f32>)> = shape
-        .tensors()
-        .into_iter()
-        .map(|spec| {
-            let mut sum = vec![0.0f64; spec.len()];
-            for f in &files {
-                for (s, v) in sum.iter_mut().zip(f.tensor(spec.kind)) {
-                    *s += f64::from(*v);
-                }
-            }
-            (spec.kind, sum.iter().map(|s| (s / files.len() as f64) as f32).collect())
-        })
-        .collect();
-    let header = files[0].header();
-    let metadata = PolicyMetadata {
-        run_id: "soup".into(),
-        seed: header.seed,
-        update: header.update,
-        hyperparameters: header.hyperparameters.iter().map(|h| (h.name.to_string(), h.value)).collect(),
-    };
-    let encoded = encode(&shape, &metadata, |kind| {
-        means.iter().find(|(k, _)| *k == kind).map(|(_, v)| v.as_slice()).unwrap_or(&[])
-    })?;
-    std::fs::write(out, encoded)?;
+    let files: Vec<Vec<u8>> = inputs.iter().map(std::fs::read).collect::<Result<_, _>>()?;
+    let averaged =
+        egodrive_ppo::dagger::average_policies(&files).map_err(|e| format!("{e} (in the order {inputs:?})"))?;
+    std::fs::write(out, averaged)?;
     println!("{out}: the mean of {} policies", files.len());
     Ok(())
 }

@@ -127,6 +127,8 @@ pub struct TrainingThroughput {
 /// Trains `cfg` for `updates` updates and reports environment steps per second.
 pub fn training_throughput(cfg: &TrainConfig, updates: usize) -> Result<TrainingThroughput, TrainError> {
     let mut cfg = cfg.clone();
+    // PPO's updates are timed, not a DAgger stage before them.
+    cfg.dagger = None;
     cfg.ppo.max_updates = updates;
     cfg.ppo.patience = usize::MAX;
     let started = std::time::Instant::now();

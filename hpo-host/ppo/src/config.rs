@@ -176,6 +176,12 @@ pub struct TrainConfig {
     /// whose weight decays update by update (`imitation`). Unset by default: plain PPO.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub imitation: Option<crate::imitation::ImitationConfig>,
+    /// A DAgger stage before PPO (`dagger`): the scripted expert labels the decisions the
+    /// network reaches and the network is fitted to them, and PPO starts from that fit (its
+    /// anchor, with `ppo.anchor_weight`). Unset by default: PPO from the documented random
+    /// initialisation. The `quick` preset sets it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dagger: Option<crate::dagger::DaggerConfig>,
 }
 
 impl Default for TrainConfig {
@@ -217,8 +223,13 @@ pub fn training_sim(sim: SimConfig) -> SimConfig {
 /// Named starting points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// Sized for 2 CPU cores and ≤ 15 minutes: 42×42 input, 64-unit heads.
+    /// Sized for 2 CPU cores and ≤ 15 minutes: the quick network (42×42 input, 64-unit heads)
+    /// with the four ego inputs and three plans, fitted by DAgger from the sight-limited
+    /// scripted expert, then PPO held near the fit.
     Quick,
+    /// PPO alone from the documented random initialisation, on the quick network with the
+    /// paper's image-only input and one plan: 120 updates, about 4 minutes on 2 cores.
+    QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
     /// steps (under a minute on 2 cores), so a 10-trial study, two at a time, takes about
     /// 3 minutes.
@@ -232,11 +243,12 @@ impl std::str::FromStr for Preset {
     fn from_str(s: &str) -> Result<Self, ConfigError> {
         match s {
             "quick" => Ok(Preset::Quick),
+            "quick-ppo" => Ok(Preset::QuickPpo),
             "quick-trial" => Ok(Preset::QuickTrial),
             "paper" => Ok(Preset::Paper),
             other => Err(ConfigError {
                 key: "preset",
-                reason: format!("unknown preset `{other}` (quick, quick-trial, paper)"),
+                reason: format!("unknown preset `{other}` (quick, quick-ppo, quick-trial, paper)"),
             }),
         }
     }
@@ -264,8 +276,9 @@ impl TrainConfig {
                 limits: training_limits(&SimConfig::default()),
                 init_policy: None,
                 imitation: None,
+                dagger: None,
             },
-            Preset::Quick => Self {
+            Preset::QuickPpo => Self {
                 seed: 1,
                 ppo: PpoConfig {
                     batch_size: 256,
@@ -290,9 +303,33 @@ impl TrainConfig {
                 limits: training_limits(&SimConfig::default()),
                 init_policy: None,
                 imitation: None,
+                dagger: None,
             },
+            Preset::Quick => {
+                // DAgger, then PPO held near the fit (docs/lap-target.md, "DAgger in the quick
+                // preset"): the fit's lane changes need sub-metre precision, which the
+                // from-scratch log σ (−1.6, metres of lateral noise) and learning rate undo
+                // within a few updates, and its critic starts untrained.
+                let mut c = Self::preset(Preset::QuickPpo);
+                c.network.ego_inputs = 4;
+                c.network.plans = 3;
+                c.sim.obstacle_supersampling = 2;
+                // A lap (1,228 m) takes about 1,600 decisions at the expert's 6.5 m/s: episodes
+                // this long let `eval` count laps on the preset's own config.
+                c.sim.max_episode_steps = 2000;
+                c.dagger = Some(crate::dagger::DaggerConfig::default());
+                c.ppo = PpoConfig {
+                    learning_rate: 1e-5,
+                    initial_log_std: Some(-4.0),
+                    critic_warmup_updates: 10,
+                    anchor_weight: 10.0,
+                    max_updates: 30,
+                    ..c.ppo
+                };
+                c
+            }
             Preset::QuickTrial => {
-                let mut c = Self::preset(Preset::Quick);
+                let mut c = Self::preset(Preset::QuickPpo);
                 // The buffer holds the largest batch of the paper's range (2,560).
                 (c.ppo.buffer_size, c.ppo.max_updates, c.ppo.patience) = (3072, 15, 15);
                 c
@@ -406,6 +443,14 @@ impl TrainConfig {
         if let Some(Err((key, reason))) = self.imitation.as_ref().map(|i| i.check()) {
             return bad(key, reason);
         }
+        if let Some(d) = &self.dagger {
+            if let Err((key, reason)) = d.check() {
+                return bad(key, reason);
+            }
+            if self.init_policy.is_some() {
+                return bad("dagger", "a run starts from init_policy or from a DAgger fit, not both");
+            }
+        }
         match self.network.validate() {
             Err(ShapeError::EgoInputs(n)) => {
                 let reason = format!(
@@ -440,7 +485,7 @@ mod tests {
 
     #[test]
     fn presets_are_valid_and_the_buffer_defaults_to_twenty_batches() {
-        for p in [Preset::Quick, Preset::QuickTrial, Preset::Paper] {
+        for p in [Preset::Quick, Preset::QuickPpo, Preset::QuickTrial, Preset::Paper] {
             TrainConfig::preset(p).check().unwrap();
         }
         assert_eq!(TrainConfig::preset(Preset::Paper).ppo.buffer(), 20 * 512);
@@ -448,28 +493,28 @@ mod tests {
 
     #[test]
     fn a_bad_key_is_named() {
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.ppo.gamma = 1.5;
         assert_eq!(c.check().unwrap_err().key, "ppo.gamma");
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.ppo.knot_noise_length = f32::NAN;
         assert_eq!(c.check().unwrap_err().key, "ppo.knot_noise_length");
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.ppo.corridor_penalty = -0.1;
         assert_eq!(c.check().unwrap_err().key, "ppo.corridor_penalty");
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.ppo.anchor_weight = f32::INFINITY;
         assert_eq!(c.check().unwrap_err().key, "ppo.anchor_weight");
         // PPO trains networks of one plan or three; a count the runtime cannot run is its
         // own reason.
         for (plans, why) in [(2, "one plan or three"), (7, "1 to 3")] {
-            let mut c = TrainConfig::preset(Preset::Quick);
+            let mut c = TrainConfig::preset(Preset::QuickPpo);
             c.network.plans = plans;
             let e = c.check().unwrap_err();
             assert_eq!(e.key, "network.plans");
             assert!(e.reason.contains(why), "{}", e.reason);
         }
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.ppo.plan_choice = PlanChoice::Sampled;
         let e = c.check().unwrap_err();
         assert_eq!(e.key, "ppo.plan_choice");
@@ -478,9 +523,17 @@ mod tests {
         assert!(c.check().is_ok());
         c.ppo.choice_correlation = 1.0;
         assert_eq!(c.check().unwrap_err().key, "ppo.choice_correlation");
-        let mut c = TrainConfig::preset(Preset::Quick);
+        let mut c = TrainConfig::preset(Preset::QuickPpo);
         c.network.plans = 3;
         assert!(c.check().is_ok());
+        // The quick preset's DAgger stage: its keys are checked, and it is where PPO starts,
+        // so a policy to start from as well is refused.
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.dagger.as_mut().unwrap().passes = 0;
+        assert_eq!(c.check().unwrap_err().key, "dagger.passes");
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.init_policy = Some("policies/three-plan-30m.policy".into());
+        assert_eq!(c.check().unwrap_err().key, "dagger");
         let e = TrainConfig::from_toml("[ppo]\nbatchsize = 3\n").unwrap_err();
         assert!(e.to_string().contains("batchsize"), "{e}");
     }
@@ -506,8 +559,24 @@ mod tests {
 
     #[test]
     fn toml_round_trips() {
-        let c = TrainConfig::preset(Preset::Quick);
-        let text = toml::to_string(&c).unwrap();
-        assert_eq!(TrainConfig::from_toml(&text).unwrap(), c);
+        for p in [Preset::Quick, Preset::QuickPpo, Preset::Paper] {
+            let c = TrainConfig::preset(p);
+            let text = toml::to_string(&c).unwrap();
+            assert_eq!(TrainConfig::from_toml(&text).unwrap(), c);
+        }
+        // A config file without a `[dagger]` section is PPO alone, as before the section existed.
+        assert_eq!(TrainConfig::from_toml("seed = 3\n").unwrap().dagger, None);
+    }
+
+    #[test]
+    fn only_the_quick_preset_fits_by_dagger_first() {
+        let quick = TrainConfig::preset(Preset::Quick);
+        assert!(quick.dagger.is_some());
+        assert_eq!((quick.network.plans, quick.network.ego_inputs), (3, 4));
+        assert!(quick.ppo.anchor_weight > 0.0, "PPO is held near the fit");
+        for p in [Preset::QuickPpo, Preset::QuickTrial, Preset::Paper] {
+            let c = TrainConfig::preset(p);
+            assert_eq!((c.dagger, c.network.plans, c.network.ego_inputs), (None, 1, 0), "{p:?}");
+        }
     }
 }

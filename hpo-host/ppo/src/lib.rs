@@ -7,6 +7,7 @@
 //! - [`bench`]: update and end-to-end training throughput probes;
 //! - [`config`]: [`TrainConfig`] from TOML, with the `quick` and `paper` presets;
 //! - [`exploration`]: the seeded, optionally time-correlated noise of sampled actions;
+//! - [`dagger`]: DAgger pretraining from the scripted expert, the quick preset's first stage;
 //! - [`imitation`]: a scripted expert's labels and the behaviour-cloning term kept in the loss;
 //! - [`eval`]: the deterministic policy on held-out seeds ([`eval::evaluate_policy`]);
 //! - [`metrics`]: the per-update CSV and the learning-curve SVG;
@@ -30,6 +31,7 @@
 pub mod bench;
 pub mod buffer;
 pub mod config;
+pub mod dagger;
 pub mod eval;
 pub mod exploration;
 pub mod first_conv;
@@ -50,4 +52,4 @@ pub mod trainer;
 pub use config::{PlanChoice, PpoConfig, Preset, TrainConfig};
 pub use model::{ActorCritic, ActorCriticOutput};
 pub use rollout::{InProcess, Rollout};
-pub use trainer::{UpdateMetrics, train, train_with};
+pub use trainer::{UpdateMetrics, train, train_from, train_with};

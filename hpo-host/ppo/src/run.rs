@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use crate::config::TrainConfig;
 use crate::metrics::{MetricsError, MetricsLog, learning_curve_svg};
 use crate::rollout::InProcess;
-use crate::trainer::{Checkpoint, TrainError, TrainReport, train_with};
+use crate::trainer::{Checkpoint, TrainError, TrainReport, train_from};
 
 /// Why a run could not complete.
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +53,10 @@ pub struct RunFiles {
     pub curve: PathBuf,
     /// `checkpoint.bin`: where the run stands after its last update (replaced atomically).
     pub checkpoint: PathBuf,
+    /// `dagger.policy`: the DAgger stage's fit, where PPO starts (runs with `[dagger]`).
+    pub dagger_policy: PathBuf,
+    /// `dagger.csv`: one row per DAgger iteration (runs with `[dagger]`).
+    pub dagger_metrics: PathBuf,
 }
 
 impl RunFiles {
@@ -65,6 +69,8 @@ impl RunFiles {
             final_policy: dir.join("final.policy"),
             curve: dir.join("learning_curve.svg"),
             checkpoint: dir.join("checkpoint.bin"),
+            dagger_policy: dir.join("dagger.policy"),
+            dagger_metrics: dir.join("dagger.csv"),
         }
     }
 }
@@ -96,6 +102,45 @@ pub fn read_checkpoint(dir: &Path, cfg: &TrainConfig) -> Result<Option<Checkpoin
     Ok(Some(c))
 }
 
+/// The DAgger stage's fit for the run of `files`: the one kept there when `reuse` and it is
+/// there, else fitted now (with a progress bar unless `quiet`) and kept.
+fn pretrain_to_dir(
+    cfg: &TrainConfig,
+    d: &crate::dagger::DaggerConfig,
+    files: &RunFiles,
+    quiet: bool,
+    reuse: bool,
+) -> Result<Vec<u8>, RunError> {
+    if reuse && let Ok(bytes) = std::fs::read(&files.dagger_policy) {
+        log::info!("starting PPO from the DAgger fit in {}", files.dagger_policy.display());
+        return Ok(bytes);
+    }
+    let bar =
+        if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(d.iterations as u64 + 1) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] dagger iteration {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let csv_error =
+        |source| RunError::Metrics(MetricsError::Csv { path: files.dagger_metrics.display().to_string(), source });
+    let mut rows = csv::Writer::from_path(&files.dagger_metrics).map_err(csv_error)?;
+    let mut side_error = None;
+    let bytes = crate::dagger::pretrain(cfg, d, |i| {
+        bar.set_position(i.iteration as u64 + 1);
+        bar.set_message(format!("{} decisions | fit loss {:.5} | {:.0} s", i.decisions, i.loss, i.seconds));
+        log::info!("dagger iteration {}: {} decisions, loss {:.5}", i.iteration, i.decisions, i.loss);
+        if let Err(e) = rows.serialize(i).and_then(|()| rows.flush().map_err(csv::Error::from)) {
+            side_error.get_or_insert(e);
+        }
+    })?;
+    bar.finish();
+    if let Some(e) = side_error {
+        return Err(csv_error(e));
+    }
+    write_atomic(&files.dagger_policy, &bytes)?;
+    Ok(bytes)
+}
+
 /// Trains with `cfg` into `dir` (created if missing), with a progress bar unless `quiet`.
 /// With `resume`, a run already in `dir` continues from its last checkpoint.
 pub fn train_to_dir(cfg: &TrainConfig, dir: &Path, quiet: bool, resume: bool) -> Result<TrainReport, RunError> {
@@ -115,7 +160,19 @@ pub fn train_to_dir_with(
     std::fs::create_dir_all(dir).map_err(|source| RunError::Io { path: dir.to_owned(), source })?;
     let files = RunFiles::in_dir(dir);
     let checkpoint = if resume { read_checkpoint(dir, cfg)? } else { None };
+    // The DAgger fit of an earlier start of this very run is kept; any other is refitted.
+    let same_run = resume
+        && std::fs::read_to_string(&files.config)
+            .ok()
+            .and_then(|t| TrainConfig::from_toml(&t).ok())
+            .is_some_and(|saved| &saved == cfg);
     write(&files.config, toml::to_string(cfg)?.as_bytes())?;
+    let pretrained = match &cfg.dagger {
+        Some(d) if checkpoint.is_none() || cfg.ppo.anchor_weight > 0.0 => {
+            Some(pretrain_to_dir(cfg, d, &files, quiet, same_run)?)
+        }
+        _ => None,
+    };
     // The CSV is rewritten from the checkpoint: rows of an update after it were lost work.
     let mut log = MetricsLog::create(&files.metrics)?;
     for m in checkpoint.iter().flat_map(|c| &c.metrics) {
@@ -132,7 +189,7 @@ pub fn train_to_dir_with(
         log::info!("resuming {} at update {}", dir.display(), c.next_update);
     }
     let mut side_error = None;
-    let report = train_with(cfg, rollout, checkpoint, |m, c| {
+    let report = train_from(cfg, rollout, checkpoint, pretrained.as_deref(), |m, c| {
         bar.set_position(m.update as u64 + 1);
         bar.set_message(format!(
             "return {:.1} | objective {:.1} | {:.0} steps/s",
@@ -153,6 +210,7 @@ pub fn train_to_dir_with(
     }
     write(&files.best_policy, &report.best_policy)?;
     write(&files.final_policy, &report.final_policy)?;
-    learning_curve_svg(&report.metrics, &format!("PPO, seed {}", cfg.seed), &files.curve)?;
+    let stages = if cfg.dagger.is_some() { "PPO from the DAgger fit" } else { "PPO" };
+    learning_curve_svg(&report.metrics, &format!("{stages}, seed {}", cfg.seed), &files.curve)?;
     Ok(report)
 }

@@ -77,6 +77,9 @@ pub enum TrainError {
     /// Imitation needs the simulated world in this process (a scripted expert reads it).
     #[error("imitation needs the in-process simulator; this rollout does not expose its world")]
     ImitationNeedsWorld,
+    /// The DAgger stage failed.
+    #[error("dagger: {0}")]
+    Dagger(String),
     /// A truncated step came without its final observation.
     #[error("a truncated episode of agent {agent} carried no final observation")]
     MissingFinalObservation {
@@ -294,10 +297,15 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
 fn initial_model(path: &std::path::Path, shape: &NetworkShape, device: &Device) -> Result<ActorCritic, TrainError> {
     let refuse = |reason: String| TrainError::InitPolicy { path: path.to_owned(), reason };
     let bytes = std::fs::read(path).map_err(|e| refuse(e.to_string()))?;
-    let aligned = AlignedBytes::from_slice(&bytes);
-    let file = WeightFile::parse(&aligned).map_err(|e| refuse(format!("not a valid weight file: {e:?}")))?;
+    model_of(&bytes, shape, device).map_err(refuse)
+}
+
+/// The model of the weight file `bytes`, refused (with why) unless it parses and has `shape`.
+fn model_of(bytes: &[u8], shape: &NetworkShape, device: &Device) -> Result<ActorCritic, String> {
+    let aligned = AlignedBytes::from_slice(bytes);
+    let file = WeightFile::parse(&aligned).map_err(|e| format!("not a valid weight file: {e:?}"))?;
     if file.shape() != shape {
-        return Err(refuse(format!("its network shape {:?} differs from the config's {shape:?}", file.shape())));
+        return Err(format!("its network shape {:?} differs from the config's {shape:?}", file.shape()));
     }
     Ok(ActorCritic::from_weight_file(&file, device))
 }
@@ -309,6 +317,19 @@ pub fn train_with(
     cfg: &TrainConfig,
     rollout: &mut dyn Rollout,
     resume: Option<Checkpoint>,
+    on_update: impl FnMut(&UpdateMetrics, &Checkpoint),
+) -> Result<TrainReport, TrainError> {
+    train_from(cfg, rollout, resume, None, on_update)
+}
+
+/// [`train_with`], with the PPO stage of a run with a `[dagger]` section starting from
+/// `pretrained`, the weight file of that stage's fit ([`crate::dagger::pretrain`]), instead of
+/// fitting it here (a run folder keeps it, so a resumed run need not fit it again).
+pub fn train_from(
+    cfg: &TrainConfig,
+    rollout: &mut dyn Rollout,
+    resume: Option<Checkpoint>,
+    pretrained: Option<&[u8]>,
     mut on_update: impl FnMut(&UpdateMetrics, &Checkpoint),
 ) -> Result<TrainReport, TrainError> {
     cfg.check()?;
@@ -323,6 +344,20 @@ pub fn train_with(
     let anchored = cfg.ppo.anchor_weight > 0.0;
     if let (true, Some(path)) = (resume.is_none() || anchored, &cfg.init_policy) {
         model = initial_model(path, &cfg.network, &device)?;
+    }
+    if let (true, Some(d)) = (resume.is_none() || anchored, &cfg.dagger) {
+        let fitted;
+        let bytes = match pretrained {
+            Some(b) => b,
+            None => {
+                fitted = crate::dagger::pretrain(cfg, d, |i| {
+                    log::info!("dagger iteration {}: {} decisions, loss {:.5}", i.iteration, i.decisions, i.loss)
+                })?;
+                &fitted
+            }
+        };
+        model = model_of(bytes, &cfg.network, &device)
+            .map_err(|reason| TrainError::Dagger(format!("the fitted policy is refused: {reason}")))?;
     }
     if let (true, Some(l)) = (resume.is_none() || anchored, cfg.ppo.initial_log_std) {
         model = model.with_log_std(l, &device);

@@ -151,7 +151,7 @@ fn the_shipped_fine_tuning_configs_are_valid() {
     // The 84×84 clone's configs: the DAgger example's `NET=84` simulator, and PPO from it.
     let clone = TrainConfig::from_toml(include_str!("../configs/clone84.toml")).unwrap();
     clone.check().unwrap();
-    let mut dagger = TrainConfig::preset(Preset::Quick);
+    let mut dagger = TrainConfig::preset(Preset::QuickPpo);
     dagger.network.downsample = 1;
     dagger.sim.obstacle_supersampling = 2;
     dagger.sim.max_episode_steps = 2000;

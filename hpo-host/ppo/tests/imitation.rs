@@ -158,7 +158,7 @@ fn weight_zero_or_no_labels_or_a_critic_only_step_is_plain_ppo_bit_for_bit() {
 /// came from the expansion; only directly built plans (braking) fall back to the projection.
 #[test]
 fn a_label_is_the_action_the_experts_plan_was_expanded_from() {
-    let cfg = TrainConfig::preset(Preset::Quick);
+    let cfg = TrainConfig::preset(Preset::QuickPpo);
     let traj = cfg.sim.trajectory;
     let config = ImitationConfig::default().expert();
     let mut env = VecEnv::new(cfg.sim.clone()).unwrap();

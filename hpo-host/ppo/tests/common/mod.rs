@@ -2,11 +2,11 @@
 
 use egodrive_ppo::{Preset, TrainConfig};
 
-/// The quick preset cut to a run of `updates` updates that takes a second or two: 2 agents,
+/// The quick PPO preset (`quick-ppo`) cut to a run of `updates` updates that takes a second or two: 2 agents,
 /// 20-decision episodes (so time-outs, bootstrapped with the final observation, happen),
 /// 64-step buffers of two 32-sample minibatches, one epoch.
 pub fn tiny_run(updates: usize) -> TrainConfig {
-    let mut cfg = TrainConfig::preset(Preset::Quick);
+    let mut cfg = TrainConfig::preset(Preset::QuickPpo);
     cfg.sim.agents = 2;
     cfg.sim.max_episode_steps = 20;
     cfg.ppo.batch_size = 32;

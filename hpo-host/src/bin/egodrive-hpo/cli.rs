@@ -48,7 +48,7 @@ struct TrainArgs {
     /// The training config (TOML: every hyperparameter, sim and reward setting, seed).
     #[arg(long, conflicts_with = "preset")]
     config: Option<PathBuf>,
-    /// A named config instead of a file: quick, paper.
+    /// A named config instead of a file: quick (DAgger, then PPO), quick-ppo (PPO alone), quick-trial, paper.
     #[arg(long)]
     preset: Option<String>,
     /// Output folder (default: runs/train, or runs/trial-N with --trial).

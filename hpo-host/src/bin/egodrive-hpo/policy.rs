@@ -19,7 +19,7 @@ pub struct EvalArgs {
     /// policy, else the quick preset). Its simulator and safety limits are used.
     #[arg(long, conflicts_with = "preset")]
     config: Option<PathBuf>,
-    /// A named config instead: quick, paper.
+    /// A named config instead: quick, quick-ppo, quick-trial, paper.
     #[arg(long)]
     preset: Option<String>,
     /// Episode length limit in decisions (default: the config's).
@@ -63,8 +63,9 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
 /// Arguments of `bench ppo`.
 #[derive(Args)]
 pub struct BenchPpoArgs {
-    /// Network and sim of this preset: quick, paper.
-    #[arg(long, default_value = "quick")]
+    /// Network and sim of this preset: quick-ppo (the quick network with the paper's
+    /// image-only input and one plan, as bench/ppo_update.py builds it), quick, paper.
+    #[arg(long, default_value = "quick-ppo")]
     preset: String,
     /// Minibatch size of the update probe.
     #[arg(long, default_value_t = 256)]
