@@ -265,13 +265,15 @@ pub fn pretrain(
         if !loss.is_finite() {
             return Err(TrainError::Dagger(format!("iteration {iteration}'s fit diverged (loss {loss})")));
         }
-        on_iteration(&DaggerIteration {
+        let done = DaggerIteration {
             iteration,
             expert_share: share,
             decisions: data.plans.len(),
             loss,
             seconds: started.elapsed().as_secs_f32(),
-        });
+        };
+        log::info!("dagger iteration {iteration}: {} decisions, fit loss {loss:.5}", done.decisions);
+        on_iteration(&done);
     }
     if averaged.len() == 1 {
         return Ok(averaged.remove(0));

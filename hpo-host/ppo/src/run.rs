@@ -128,7 +128,6 @@ fn pretrain_to_dir(
     let bytes = crate::dagger::pretrain(cfg, d, |i| {
         bar.set_position(i.iteration as u64 + 1);
         bar.set_message(format!("{} decisions | fit loss {:.5} | {:.0} s", i.decisions, i.loss, i.seconds));
-        log::info!("dagger iteration {}: {} decisions, loss {:.5}", i.iteration, i.decisions, i.loss);
         if let Err(e) = rows.serialize(i).and_then(|()| rows.flush().map_err(csv::Error::from)) {
             side_error.get_or_insert(e);
         }
@@ -168,7 +167,7 @@ pub fn train_to_dir_with(
             .is_some_and(|saved| &saved == cfg);
     write(&files.config, toml::to_string(cfg)?.as_bytes())?;
     let pretrained = match &cfg.dagger {
-        Some(d) if checkpoint.is_none() || cfg.ppo.anchor_weight > 0.0 => {
+        Some(d) if crate::trainer::needs_start_policy(cfg, checkpoint.is_some()) => {
             Some(pretrain_to_dir(cfg, d, &files, quiet, same_run)?)
         }
         _ => None,

@@ -293,6 +293,13 @@ pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Re
     train_with(cfg, &mut rollout, None, |m, _| on_update(m))
 }
 
+/// Whether a run needs the policy it starts from (`init_policy` or the DAgger fit): a fresh
+/// run starts from it, and a resumed one, which continues from its checkpoint, needs it again
+/// only as the anchor.
+pub fn needs_start_policy(cfg: &TrainConfig, resuming: bool) -> bool {
+    !resuming || cfg.ppo.anchor_weight > 0.0
+}
+
 /// The model of the weight file at `path`, refused unless it parses and has `shape`.
 fn initial_model(path: &std::path::Path, shape: &NetworkShape, device: &Device) -> Result<ActorCritic, TrainError> {
     let refuse = |reason: String| TrainError::InitPolicy { path: path.to_owned(), reason };
@@ -340,26 +347,23 @@ pub fn train_from(
     // A fresh network of three plans starts as keep, change left, change right.
     let mut model =
         ActorCritic::init(&cfg.network, cfg.seed, &device).with_manoeuvres(cfg.sim.trajectory.lateral_range);
-    // The policy the run starts from, which a resumed run needs again only as the anchor.
-    let anchored = cfg.ppo.anchor_weight > 0.0;
-    if let (true, Some(path)) = (resume.is_none() || anchored, &cfg.init_policy) {
+    let start_needed = needs_start_policy(cfg, resume.is_some());
+    if let (true, Some(path)) = (start_needed, &cfg.init_policy) {
         model = initial_model(path, &cfg.network, &device)?;
     }
-    if let (true, Some(d)) = (resume.is_none() || anchored, &cfg.dagger) {
+    if let (true, Some(d)) = (start_needed, &cfg.dagger) {
         let fitted;
         let bytes = match pretrained {
             Some(b) => b,
             None => {
-                fitted = crate::dagger::pretrain(cfg, d, |i| {
-                    log::info!("dagger iteration {}: {} decisions, loss {:.5}", i.iteration, i.decisions, i.loss)
-                })?;
+                fitted = crate::dagger::pretrain(cfg, d, |_| {})?;
                 &fitted
             }
         };
         model = model_of(bytes, &cfg.network, &device)
             .map_err(|reason| TrainError::Dagger(format!("the fitted policy is refused: {reason}")))?;
     }
-    if let (true, Some(l)) = (resume.is_none() || anchored, cfg.ppo.initial_log_std) {
+    if let (true, Some(l)) = (start_needed, cfg.ppo.initial_log_std) {
         model = model.with_log_std(l, &device);
     }
     let anchor = model.clone();
