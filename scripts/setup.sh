@@ -13,6 +13,10 @@ compgen -G '/usr/lib/postgresql/*/bin/initdb' >/dev/null || need_apt+=(postgresq
 # gets statsmodels from PyPI for the ANOVA cross-check (Debian's python3 needs python3-venv).
 command -v chromium >/dev/null || need_apt+=(chromium)
 python3 -c 'import venv, ensurepip' 2>/dev/null || need_apt+=(python3 python3-venv)
+# The C interface (scripts/c-abi.sh): the Cortex-M4F image's compiler and newlib's headers,
+# and the board model it runs on.
+command -v arm-none-eabi-gcc >/dev/null || need_apt+=(gcc-arm-none-eabi libnewlib-arm-none-eabi)
+command -v qemu-system-arm >/dev/null || need_apt+=(qemu-system-arm)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: apt-get install ${need_apt[*]}"
   export DEBIAN_FRONTEND=noninteractive
@@ -42,3 +46,6 @@ done
 rustup component list --installed | grep -q '^clippy' || rustup component add clippy rustfmt
 
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
+# The C header's generator (runtime-c/cbindgen.toml); CI checks the committed header with it,
+# so the version is pinned (another version may word the same header differently).
+[ "$(cbindgen --version 2>/dev/null)" = "cbindgen 0.29.4" ] || cargo install cbindgen --version 0.29.4 --locked --quiet --force

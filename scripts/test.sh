@@ -39,6 +39,9 @@ if cargo build -q -p egodrive-ecu-check --profile ecu --target thumbv7em-none-ea
 fi
 echo "negative control: the canary's reachable panic fails the link, as it must"
 
+step "C interface: header up to date, host harness under sanitizers, Cortex-M4F image under qemu"
+scripts/c-abi.sh
+
 step "fuzz the weight-file decoder for ${FUZZ_SECONDS:-60} s"
 corpus=$(mktemp -d)
 cp runtime/tests/fixtures/golden-small.policy "$corpus/"

@@ -45,6 +45,15 @@ fn small_fixture_gives_the_golden_hashes() {
     assert_eq!(hashes, GOLDEN_SMALL);
 }
 
+/// The C interface's harnesses (host and Cortex-M4F, `scripts/c-abi.sh`) compare their hashes
+/// with a file: it holds exactly these.
+#[test]
+fn the_c_harnesses_expect_the_golden_hashes() {
+    let file = include_str!("../../runtime-c/tests/fixtures/golden-small.hashes");
+    let pinned: Vec<String> = GOLDEN_SMALL.iter().map(|h| format!("{h:#018x}")).collect();
+    assert_eq!(file.lines().collect::<Vec<_>>(), pinned);
+}
+
 /// The version-1 file of the same weights (committed before ego inputs existed) still gives
 /// its golden hashes, and drives bit for bit as the current file but for the policy id (the
 /// file's CRC, which the version changes).

@@ -7,8 +7,10 @@ use crate::dims::{IMAGE_HEIGHT, IMAGE_WIDTH};
 ///
 /// Pixel (row, col) covers [row, row+1) × [col, col+1); the optical axis passes through the
 /// image centre (42, 42). Square pixels, so the vertical field of view follows the horizontal.
+/// `#[repr(C)]`: the C interface (`runtime-c`) takes it as it is.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[repr(C)]
 pub struct CameraModel {
     /// Horizontal field of view, rad. Default 90° (π/2).
     pub hfov: f32,

@@ -6,9 +6,11 @@
 
 use serde::{Deserialize, Serialize};
 
-/// How the 12 network outputs become knots (DESIGN §3).
+/// How the 12 network outputs become knots (DESIGN §3). `#[repr(C)]`: the C interface
+/// (`runtime-c`) takes it as it is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[repr(C)]
 pub struct TrajectoryConfig {
     /// Time between knots, s. Knot k sits at k·knot_dt; default 0.5 (horizon 3 s).
     pub knot_dt: f32,
@@ -33,9 +35,11 @@ impl TrajectoryConfig {
     }
 }
 
-/// The safety cage's limits (DESIGN §4).
+/// The safety cage's limits (DESIGN §4). `#[repr(C)]`: the C interface (`runtime-c`) takes
+/// them as they are.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[repr(C)]
 pub struct SafetyLimits {
     /// Oldest acceptable observation relative to the step's clock, s. Default 0.25.
     pub max_observation_age: f32,

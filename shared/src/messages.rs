@@ -260,6 +260,9 @@ pub enum SafetyRule {
     OtherPlan = 1 << 15,
 }
 
+// cbindgen (runtime-c's header) would copy this list as a C initialiser of names C does
+// not have: it skips the block.
+/// cbindgen:ignore
 impl SafetyRule {
     /// Every rule, in bit order.
     pub const ALL: [SafetyRule; 16] = [
