@@ -7,7 +7,8 @@
 //! - [`payload`]: the versioned `#[repr(C)]` envelopes and their type names and layouts;
 //! - [`Domain`]: the iceoryx2 prefix that keeps training runs and HIL rigs on one host apart;
 //! - [`Services`]: every service of a domain, opened with the same settings by every side;
-//! - [`peers`]: who is alive in a domain, and the cleanup of dead processes' resources.
+//! - [`peers`]: who is alive in a domain, and the cleanup of dead processes' resources;
+//! - [`shutdown`]: SIGINT and SIGTERM as an orderly stop of the serving binaries.
 //!
 //! ```
 //! use egodrive_ipc::{Domain, Role, Services};
@@ -19,6 +20,7 @@
 
 pub mod payload;
 pub mod peers;
+pub mod shutdown;
 
 use core::fmt;
 use core::str::FromStr;
@@ -87,6 +89,15 @@ pub enum IpcError {
         got: u64,
         /// The policy last sent.
         expected: u64,
+    },
+    /// A signal handler could not be registered.
+    #[error("registering the handler of signal {signal}: {source}")]
+    Signal {
+        /// The signal number.
+        signal: i32,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
     },
     /// A peer process exited.
     #[error("{what} exited: {status}")]

@@ -1,4 +1,5 @@
-//! `egodrive-node`: the runtime behind iceoryx2 (see the library docs).
+//! `egodrive-node`: the runtime behind iceoryx2 (see the library docs). Runs until SIGINT or
+//! SIGTERM, then prints its summary and leaves the domain (exit status 0).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -46,6 +47,8 @@ struct Cli {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    // Before the node exists, so a signal never finds the default action (a dead node left).
+    let stop = egodrive_ipc::shutdown::stop_on_termination_signals()?;
     let mut opts = NodeOptions::new(cli.domain.parse()?);
     opts.wait = match cli.wait {
         WaitArg::Blocking => WaitMode::Blocking,
@@ -62,8 +65,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         None => None,
     };
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let stats = egodrive_node::run(&opts, initial, &stop)?;
+    let stats = egodrive_node::run(&opts, initial, stop)?;
     println!("node: {} commands, {} watchdog stops, {} policies", stats.commands, stats.watchdog, stats.policies);
     Ok(())
 }

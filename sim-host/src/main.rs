@@ -75,7 +75,8 @@ enum Command {
         #[arg(long, value_enum, default_value_t = DriverKind::Baseline)]
         driver: DriverKind,
     },
-    /// Serve the world over iceoryx2 to `egodrive-node` and a trainer (hardware-in-the-loop).
+    /// Serve the world over iceoryx2 to `egodrive-node` and a trainer (hardware-in-the-loop),
+    /// until `--max-steps`, SIGINT or SIGTERM; then print the summary and leave the domain.
     Serve {
         /// iceoryx2 domain: only processes of the same domain see each other.
         #[arg(long, default_value = "default")]
@@ -295,6 +296,8 @@ fn serve(
     max_steps: Option<u64>,
 ) -> Result<()> {
     use egodrive_sim::serve::{Pace, ServeOptions, WaitMode};
+    // Before the world and the services exist, so a signal never finds the default action.
+    let stop = egodrive_ipc::shutdown::stop_on_termination_signals()?;
     let opts = ServeOptions {
         domain: domain.parse()?,
         pace: match pace {
@@ -308,8 +311,7 @@ fn serve(
         seed,
         max_steps,
     };
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let stats = egodrive_sim::serve::serve(config, &opts, &stop)?;
+    let stats = egodrive_sim::serve::serve(config, &opts, stop)?;
     println!("served {} steps ({} agent-steps missed, {} resets)", stats.steps, stats.missed, stats.resets);
     Ok(())
 }

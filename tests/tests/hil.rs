@@ -1,6 +1,7 @@
 //! Issue #7: hardware-in-the-loop over iceoryx2 with real processes (`egodrive-sim serve`,
 //! `egodrive-node`, a Python client), each test in its own domain, each wait bounded.
 
+use std::io::Read;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -45,29 +46,30 @@ fn policy_file(d: &Domain) -> PathBuf {
     path
 }
 
-fn sim(d: &Domain, agents: usize, pace: &str) -> Proc {
+/// `egodrive-sim serve` with `agents` agents in `d`, stdin closed.
+fn sim_command(d: &Domain, agents: usize, pace: &str) -> Command {
     let cfg = std::env::temp_dir().join(format!("egodrive-hil-{d}-sim.toml"));
     std::fs::write(&cfg, format!("agents = {agents}\n")).unwrap();
-    let child = Command::new(bin_dir().join("egodrive-sim"))
-        .arg("--config")
-        .arg(&cfg)
-        .args(["serve", "--domain", d.as_str(), "--pace", pace])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("egodrive-sim");
-    Proc(child)
+    let mut cmd = Command::new(bin_dir().join("egodrive-sim"));
+    cmd.arg("--config").arg(&cfg).args(["serve", "--domain", d.as_str(), "--pace", pace]).stdin(Stdio::null());
+    cmd
+}
+
+/// `egodrive-node` in `d` with the weight file `policy`, stdin closed.
+fn node_command(d: &Domain, policy: &PathBuf, deadline_ms: u64) -> Command {
+    let mut cmd = Command::new(bin_dir().join("egodrive-node"));
+    cmd.args(["--domain", d.as_str(), "--deadline-ms", &deadline_ms.to_string(), "--policy"])
+        .arg(policy)
+        .stdin(Stdio::null());
+    cmd
+}
+
+fn sim(d: &Domain, agents: usize, pace: &str) -> Proc {
+    Proc(sim_command(d, agents, pace).stdout(Stdio::null()).spawn().expect("egodrive-sim"))
 }
 
 fn node(d: &Domain, policy: &PathBuf, deadline_ms: u64) -> Proc {
-    let child = Command::new(bin_dir().join("egodrive-node"))
-        .args(["--domain", d.as_str(), "--deadline-ms", &deadline_ms.to_string(), "--policy"])
-        .arg(policy)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("egodrive-node");
-    Proc(child)
+    Proc(node_command(d, policy, deadline_ms).stdout(Stdio::null()).spawn().expect("egodrive-node"))
 }
 
 /// Receives from `sub` until `f` says stop (true) or `timeout` passes (panics).
@@ -227,4 +229,111 @@ fn issue7_python_client_on_the_pypi_bindings_answers_observations() {
     });
     let status = client.0.wait().expect("client exit");
     assert!(status.success(), "python client failed: {status}");
+}
+
+/// Which binary a signal test stops.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Target {
+    Sim,
+    Node,
+}
+
+/// Sends `signal` (`INT`, `TERM`) to `child` with the `kill` command.
+fn send_signal(child: &Child, signal: &str) {
+    let status =
+        Command::new("kill").arg(format!("-{signal}")).arg(child.id().to_string()).status().expect("running kill");
+    assert!(status.success(), "kill -{signal} {}: {status}", child.id());
+}
+
+/// Waits up to `timeout` for `child` to exit; its status, how long it took, and its stdout and
+/// stderr (both piped; read after the exit, as the binaries print a few lines only).
+fn exit_within(child: &mut Child, timeout: Duration, what: &str) -> (std::process::ExitStatus, Duration, String) {
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            break status;
+        }
+        assert!(started.elapsed() < timeout, "{what} still running {timeout:?} after the signal");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let took = started.elapsed();
+    let mut out = String::new();
+    for pipe in
+        [child.stdout.take().map(|p| Box::new(p) as Box<dyn Read>), child.stderr.take().map(|p| Box::new(p) as _)]
+            .into_iter()
+            .flatten()
+    {
+        let mut pipe = pipe;
+        pipe.read_to_string(&mut out).expect("reading the output");
+    }
+    (status, took, out)
+}
+
+/// The node's watchdog deadline in the signal tests, and the slack allowed on top of it for a
+/// stop (two shared cores; the process also removes its iceoryx2 resources on the way out).
+const SIGNAL_DEADLINE: Duration = Duration::from_millis(500);
+const SIGNAL_SLACK: Duration = Duration::from_millis(500);
+
+/// Issue #52: `signal` stops `target` (beside the other binary, in lock-step) within one
+/// deadline, with its summary printed and exit status 0; after the other is stopped with
+/// SIGTERM too, the domain holds no node (alive or dead) and no service.
+fn signal_stops(target: Target, signal: &str, tag: &str) {
+    let d = domain(tag);
+    let policy = policy_file(&d);
+    let piped = |mut c: Command| c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let mut sim = Proc(piped(sim_command(&d, 2, "lock-step")));
+    let mut node = Proc(piped(node_command(&d, &policy, SIGNAL_DEADLINE.as_millis() as u64)));
+    {
+        let observer = Services::open(&d, Role::Observer).unwrap();
+        let steps = observer.steps.subscriber_builder().create().unwrap();
+        let mut answered = 0;
+        until(&steps, Duration::from_secs(20), "answered steps", |s: &StepResultV1| {
+            answered += usize::from(s.flags & STEP_MISSED == 0);
+            answered >= 6
+        });
+        // The observer's node leaves here, so only the two binaries' nodes are left to count.
+    }
+    let (first, second) = match target {
+        Target::Sim => (&mut sim, &mut node),
+        Target::Node => (&mut node, &mut sim),
+    };
+    send_signal(&first.0, signal);
+    let (status, took, out) = exit_within(&mut first.0, SIGNAL_DEADLINE + SIGNAL_SLACK, &format!("{target:?}"));
+    eprintln!("{target:?} stopped {took:?} after SIG{signal}");
+    assert!(status.success(), "{target:?} after SIG{signal}: {status}\n{out}");
+    // The summary's first count: steps of two agents each, or commands.
+    let (summary, at_least) = match target {
+        Target::Sim => ("served ", 3),
+        Target::Node => ("node: ", 6),
+    };
+    let line = out.lines().find(|l| l.starts_with(summary)).unwrap_or_else(|| panic!("no summary in {out:?}"));
+    let count: u64 = line[summary.len()..].split(' ').next().and_then(|n| n.parse().ok()).expect("a count");
+    assert!(count >= at_least, "{target:?} summary {line:?}: less than the test saw answered");
+    send_signal(&second.0, "TERM");
+    let (status, _, out) = exit_within(&mut second.0, SIGNAL_DEADLINE + SIGNAL_SLACK, "the other binary");
+    assert!(status.success(), "the other binary after SIGTERM: {status}\n{out}");
+    // No cleanup here: the processes must have removed their own nodes.
+    let config = d.config().unwrap();
+    assert_eq!(peers::count_all(&config), 0, "nodes left in the domain after SIG{signal} to {target:?}");
+    assert_eq!(services_in(&d), 0, "services left in the domain after SIG{signal} to {target:?}");
+}
+
+#[test]
+fn issue52_sigint_stops_the_sim_cleanly() {
+    signal_stops(Target::Sim, "INT", "si");
+}
+
+#[test]
+fn issue52_sigterm_stops_the_sim_cleanly() {
+    signal_stops(Target::Sim, "TERM", "st");
+}
+
+#[test]
+fn issue52_sigint_stops_the_node_cleanly() {
+    signal_stops(Target::Node, "INT", "ni");
+}
+
+#[test]
+fn issue52_sigterm_stops_the_node_cleanly() {
+    signal_stops(Target::Node, "TERM", "nt");
 }
