@@ -5,10 +5,14 @@ It subscribes to egodrive's observations (`egodrive::ObservationV1`) in a domain
 each with a `egodrive::CommandV1` that echoes the observation's identity and carries a
 trivial plan (the controller rejects it, but the simulator counts the step as answered).
 The ctypes structs mirror `ipc/src/payload.rs` field for field (sizes are checked below).
+It connects under a node name of its own: `egodrive-sim serve --pace lock-step` waits for
+any process publishing commands.
 
     python3 scripts/hil_client.py --domain rig1 --steps 20
 
-Prints one line per answered observation: `answered <tick> <agent> <sequence>`.
+Prints one line per answered observation: `answered <tick> <agent> <sequence>`. After the
+last one it waits (within `--timeout`) for the simulator's next observation, the sign that
+the last command was taken, so the simulator never sees the client leave mid-step.
 """
 
 import argparse
@@ -140,15 +144,18 @@ def open_pubsub(node, name, payload, history):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--domain", default="default")
-    ap.add_argument("--steps", type=int, default=20, help="observations to answer, then exit")
+    ap.add_argument("--steps", type=int, default=20, help="observations to answer before exiting")
     ap.add_argument("--timeout", type=float, default=30.0)
+    ap.add_argument("--name", default="hil-client-py", help="the client's iceoryx2 node name")
+    ap.add_argument("--delay", type=float, default=0.0, help="seconds per answer (a slow policy)")
     args = ap.parse_args()
 
     config = iox2.config.default()
     config.global_cfg.prefix = iox2.FileName.new(f"egd_{args.domain}_")
-    node = iox2.NodeBuilder.new().name(iox2.NodeName.new("egodrive-node")).config(config).create(iox2.ServiceType.Ipc)
+    node = iox2.NodeBuilder.new().name(iox2.NodeName.new(args.name)).config(config).create(iox2.ServiceType.Ipc)
     observations = open_pubsub(node, "egodrive/observation", ObservationV1, 32).subscriber_builder().create()
     commands = open_pubsub(node, "egodrive/command", CommandV1, 0).publisher_builder().create()
+    # Wakes a blocking simulator at once (it would otherwise notice the command within 20 ms).
     wake_sim = (
         node.service_builder(iox2.ServiceName.new("egodrive/wake/sim"))
         .event()
@@ -161,13 +168,20 @@ def main() -> int:
     )
 
     answered = 0
+    last_tick = None
     deadline = time.monotonic() + args.timeout
-    while answered < args.steps and time.monotonic() < deadline:
+    while time.monotonic() < deadline:
         sample = observations.receive()
         if sample is None:
             time.sleep(0.0005)
             continue
         obs = sample.payload().contents
+        if answered >= args.steps:
+            if last_tick is not None and obs.frame.tick > last_tick:
+                break  # the simulator stepped past the last answer
+            continue
+        if args.delay > 0:
+            time.sleep(args.delay)
         cmd = CommandV1()
         cmd.frame = obs.frame
         h = obs.observation.header
@@ -179,6 +193,7 @@ def main() -> int:
         wake_sim.notify()
         print(f"answered {obs.frame.tick} {obs.frame.agent} {h.sequence}", flush=True)
         answered += 1
+        last_tick = obs.frame.tick
     return 0 if answered >= args.steps else 1
 
 

@@ -173,7 +173,8 @@ pub enum Role {
 }
 
 impl Role {
-    /// The iceoryx2 node name of the role.
+    /// The iceoryx2 node name of the role. Logs and [`peers::alive`] use it; no peer depends
+    /// on it: a process's role is the ports it holds (`payload`'s module docs).
     pub fn node_name(self) -> &'static str {
         match self {
             Role::Sim => "egodrive-sim",

@@ -9,16 +9,26 @@
 //! count (`reset_id`) and the agent. A receiver drops anything whose `reset_id` is older than
 //! the one it follows, so samples of an abandoned episode set never leak into the next one.
 //!
-//! | type name | direction | size (B) | layout |
-//! |---|---|---|---|
-//! | `egodrive::ObservationV1` | sim → node, trainer | 21,240 | [`Frame`] (16) · `Observation` (21,224: header 32, ego 24, image 84·84·3) |
-//! | `egodrive::CommandV1` | node → sim, trainer | 1,200 | [`Frame`] · policy_seq u64 · flags u32 · reserved u32 · `Command` |
-//! | `egodrive::NoiseV1` | trainer → node | 72 | [`Frame`] · 12 × f32 standard-normal draws · choice f32 · flags u32 |
-//! | `egodrive::StepResultV1` | sim → trainer | 21,312 | [`Frame`] · flags · verdict · reward terms · episode counters · final `Observation` |
-//! | `egodrive::ControlV1` | trainer → sim | 24 | kind u32 · reserved u32 · seed u64 · request u64 |
-//! | `egodrive::PolicyHeaderV1` + `[u8]` | trainer → node | 24 + n | user header; slice = weight file ‖ postcard runtime config |
+//! | service | type name | direction | size (B) | layout |
+//! |---|---|---|---|---|
+//! | `egodrive/observation` | `egodrive::ObservationV1` | sim → node, trainer | 21,240 | [`Frame`] (16) · `Observation` (21,224: header 32, ego 24, image 84·84·3) |
+//! | `egodrive/command` | `egodrive::CommandV1` | node → sim, trainer | 1,200 | [`Frame`] · policy_seq u64 · flags u32 · reserved u32 · `Command` |
+//! | `egodrive/noise` | `egodrive::NoiseV1` | trainer → node | 72 | [`Frame`] · 12 × f32 standard-normal draws · choice f32 · flags u32 |
+//! | `egodrive/step` | `egodrive::StepResultV1` | sim → trainer | 21,312 | [`Frame`] · flags · verdict · reward terms · episode counters · final `Observation` |
+//! | `egodrive/control` | `egodrive::ControlV1` | trainer → sim | 24 | kind u32 · reserved u32 · seed u64 · request u64 |
+//! | `egodrive/policy` | `egodrive::PolicyHeaderV1` + `[u8]` | trainer → node | 24 + n | user header; slice = weight file ‖ postcard runtime config |
 //!
-//! All integers and floats are little-endian (the host's), alignment 8.
+//! All integers and floats are little-endian (the host's), alignment 8. Every service is opened
+//! with the settings of [`crate::Services`]; a peer asking for others fails to open it.
+//!
+//! **Roles are ports, not names.** A process takes the node's place by subscribing to
+//! `egodrive/observation` and publishing on `egodrive/command`, under any iceoryx2 node name
+//! (egodrive's own binaries use `egodrive-sim`, `egodrive-node`, `egodrive-trainer`). A command
+//! answers an observation by echoing its [`Frame`] (tick, reset, agent). `egodrive-sim serve
+//! --pace lock-step` waits for every agent's command of a step as long as at least one live
+//! process holds a publisher on `egodrive/command`; with none it waits one decision period
+//! (100 ms at 10 Hz), then steps with the agents marked missed ([`STEP_MISSED`]). In lock-step a
+//! command flagged [`COMMAND_WATCHDOG`] does not count as the answer.
 
 use core::mem::{align_of, offset_of, size_of};
 

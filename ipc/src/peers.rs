@@ -8,8 +8,9 @@
 
 use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::PortFactory;
 
-use crate::{Ipc, Role};
+use crate::{Ipc, Role, Services};
 
 /// Removes the stale resources of every dead node of the domain `config`; returns how many
 /// dead nodes were cleaned.
@@ -34,7 +35,10 @@ pub fn cleanup_dead(config: &Config) -> usize {
     cleaned
 }
 
-/// How many live nodes of `role` the domain `config` has; dead ones are cleaned on the way.
+/// How many live nodes of `role` the domain `config` has, by their node name
+/// ([`Role::node_name`]); dead ones are cleaned on the way. A process that does not use
+/// egodrive's node names (a Python client) is not counted: see [`answering`] for who answers
+/// observations.
 pub fn alive(config: &Config, role: Role) -> usize {
     let mut alive = 0;
     let mut dead = false;
@@ -65,4 +69,34 @@ pub fn count_all(config: &Config) -> usize {
         CallbackProgression::Continue
     });
     n
+}
+
+/// How many live processes other than `services`' own answer observations in its domain
+/// `config`: the live nodes holding a publisher on `egodrive/command`, whatever their node name
+/// (`egodrive-node`, a trainer's node, a Python client). The node role is defined by that port,
+/// not by a name (`payload`'s module docs). Dead nodes are cleaned on the way; their
+/// publishers, left in the service until then, never count.
+pub fn answering(config: &Config, services: &Services) -> usize {
+    let own = *services.node.id();
+    let mut alive = Vec::new();
+    let mut dead = false;
+    let _ = Node::<Ipc>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) if *view.id() != own => alive.push(*view.id()),
+            NodeState::Dead(_) => dead = true,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    if dead {
+        cleanup_dead(config);
+    }
+    let mut answering = Vec::new();
+    services.commands.dynamic_config().list_publishers(|p| {
+        if alive.contains(&p.node_id) && !answering.contains(&p.node_id) {
+            answering.push(p.node_id);
+        }
+        CallbackProgression::Continue
+    });
+    answering.len()
 }

@@ -3,11 +3,13 @@
 //!
 //! Each decision: publish every agent's [`ObservationV1`] (waking the node and the trainer),
 //! collect the [`CommandV1`]s that answer them, step the world, publish each agent's
-//! [`StepResultV1`]. [`Pace::LockStep`] waits for step k's commands before stepping (while a
-//! runtime node is alive; with none alive it waits one decision period, then marks the
-//! agents' steps missed and goes on); [`Pace::RealTime`] steps at the configured decision rate
-//! and marks late agents missed. A missed agent is stepped with an empty command, which the
-//! car controller rejects (it keeps executing its last accepted plan).
+//! [`StepResultV1`]. [`Pace::LockStep`] waits for step k's commands before stepping while a
+//! live process holds a publisher on `egodrive/command` (`egodrive-node` or any client,
+//! whatever its iceoryx2 node name: [`egodrive_ipc::peers::answering`]); with none, it waits
+//! one decision period, then marks the agents' steps missed and goes on. [`Pace::RealTime`]
+//! steps at the configured decision rate and marks late agents missed. A missed agent is
+//! stepped with an empty command, which the car controller rejects (it keeps executing its
+//! last accepted plan).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -116,6 +118,7 @@ pub fn serve(config: SimConfig, opts: &ServeOptions, stop: &AtomicBool) -> Resul
     log::info!("serving {n} agents in domain {} ({:?}, {:?})", opts.domain, opts.pace, opts.wait);
     let mut commands: Vec<Option<Command>> = vec![None; n];
     let mut last_alive_check = Instant::now();
+    // Whether anyone answers observations (checked every 50 ms; assumed at the start).
     let mut node_alive = true;
     let mut step_started = Instant::now();
     'steps: while !stop.load(Ordering::Relaxed) && opts.max_steps.is_none_or(|m| stats.steps < m) {
@@ -163,7 +166,7 @@ pub fn serve(config: SimConfig, opts: &ServeOptions, stop: &AtomicBool) -> Resul
                 _ => {}
             }
             if last_alive_check.elapsed() >= Duration::from_millis(50) {
-                node_alive = egodrive_ipc::peers::alive(&domain_config, Role::Node) > 0;
+                node_alive = egodrive_ipc::peers::answering(&domain_config, &services) > 0;
                 // A node that connected late gets the current step from the history.
                 let _ = obs_pub.update_connections();
                 last_alive_check = Instant::now();

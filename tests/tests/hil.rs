@@ -211,24 +211,55 @@ fn issue7_python_client_on_the_pypi_bindings_answers_observations() {
         Command::new(&python).args(["-c", "import iceoryx2"]).status().map(|s| s.success()).unwrap_or(false);
     assert!(has_bindings, "{} lacks the iceoryx2 bindings: run scripts/setup.sh", python.display());
     let d = domain("py");
+    let config = d.config().unwrap();
     let observer = Services::open(&d, Role::Observer).unwrap();
     let steps = observer.steps.subscriber_builder().create().unwrap();
-    let _sim = sim(&d, 1, "lock-step");
+    // The client connects under a node name of its own, and takes twice the decision period (100 ms) per answer: lock-step must
+    // wait for it. It starts first, so lock-step has someone to wait for from step 0.
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/hil_client.py");
     let client = Command::new(&python)
         .arg(&script)
-        .args(["--domain", d.as_str(), "--steps", "10", "--timeout", "30"])
+        .args([
+            "--domain",
+            d.as_str(),
+            "--name",
+            "hil-test-client",
+            "--steps",
+            "8",
+            "--delay",
+            "0.2",
+            "--timeout",
+            "60",
+        ])
         .stdout(Stdio::piped())
         .spawn()
         .expect("python client");
     let mut client = Proc(client);
-    let mut answered = 0;
-    until(&steps, Duration::from_secs(30), "steps answered by the Python client", |s: &StepResultV1| {
-        answered += usize::from(s.flags & STEP_MISSED == 0);
-        answered >= 5
+    let started = Instant::now();
+    while peers::answering(&config, &observer) == 0 {
+        assert!(started.elapsed() < Duration::from_secs(30), "the Python client never published commands");
+        if let Some(status) = client.0.try_wait().unwrap() {
+            panic!("python client exited before connecting: {status}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Issue #52: no node carries the name `egodrive-node`; lock-step must wait all the same.
+    assert_eq!(peers::alive(&config, Role::Node), 0, "the client must not pose as egodrive-node");
+    let mut sim =
+        Proc(sim_command(&d, 1, "lock-step").args(["--max-steps", "8"]).stdout(Stdio::piped()).spawn().expect("sim"));
+    let mut results = vec![];
+    until(&steps, Duration::from_secs(60), "eight steps answered by the Python client", |s: &StepResultV1| {
+        results.push((s.frame.tick, s.flags & STEP_MISSED != 0));
+        results.len() >= 8
     });
-    let status = client.0.wait().expect("client exit");
-    assert!(status.success(), "python client failed: {status}");
+    let missed: Vec<u64> = results.iter().filter(|r| r.1).map(|r| r.0).collect();
+    assert!(missed.is_empty(), "lock-step marked ticks {missed:?} missed while the client answered");
+    let (status, _, out) = exit_within(&mut sim.0, Duration::from_secs(30), "the sim after --max-steps");
+    assert!(status.success(), "sim: {status}\n{out}");
+    assert!(out.contains("served 8 steps (0 agent-steps missed"), "sim summary: {out}");
+    let (status, _, out) = exit_within(&mut client.0, Duration::from_secs(30), "the Python client");
+    assert!(status.success(), "python client failed: {status}\n{out}");
+    assert_eq!(out.lines().filter(|l| l.starts_with("answered ")).count(), 8, "client output: {out}");
 }
 
 /// Which binary a signal test stops.
