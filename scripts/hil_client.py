@@ -5,8 +5,8 @@ It subscribes to egodrive's observations (`egodrive::ObservationV1`) in a domain
 each with a `egodrive::CommandV1` that echoes the observation's identity and carries a
 trivial plan (the controller rejects it, but the simulator counts the step as answered).
 The ctypes structs mirror `ipc/src/payload.rs` field for field (sizes are checked below).
-It connects under a node name of its own: `egodrive-sim serve --pace lock-step` waits for
-any process publishing commands.
+It connects with `hil_snippet.connect` (the README's snippet) under a node name of its own:
+`egodrive-sim serve --pace lock-step` waits for any process publishing commands.
 
     python3 scripts/hil_client.py --domain rig1 --steps 20
 
@@ -17,10 +17,14 @@ the last command was taken, so the simulator never sees the client leave mid-ste
 
 import argparse
 import ctypes
+import os
 import sys
 import time
 
 import iceoryx2 as iox2
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from hil_snippet import connect  # noqa: E402  (the scripts folder, whatever the caller's cwd)
 
 IMAGE_LEN = 84 * 84 * 3
 ACTION_DIM = 12
@@ -125,22 +129,6 @@ assert ctypes.sizeof(ObservationV1) == 21240, ctypes.sizeof(ObservationV1)
 assert ctypes.sizeof(CommandV1) == 1200, ctypes.sizeof(CommandV1)
 
 
-def open_pubsub(node, name, payload, history):
-    # Must request what the Rust side creates (ipc/src/lib.rs `Services`), or opening fails.
-    return (
-        node.service_builder(iox2.ServiceName.new(name))
-        .publish_subscribe(payload)
-        .history_size(history)
-        .subscriber_max_buffer_size(128)
-        .subscriber_max_borrowed_samples(4)
-        .enable_safe_overflow(True)
-        .max_publishers(4)
-        .max_subscribers(8)
-        .max_nodes(16)
-        .open_or_create()
-    )
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--domain", default="default")
@@ -150,11 +138,7 @@ def main() -> int:
     ap.add_argument("--delay", type=float, default=0.0, help="seconds per answer (a slow policy)")
     args = ap.parse_args()
 
-    config = iox2.config.default()
-    config.global_cfg.prefix = iox2.FileName.new(f"egd_{args.domain}_")
-    node = iox2.NodeBuilder.new().name(iox2.NodeName.new(args.name)).config(config).create(iox2.ServiceType.Ipc)
-    observations = open_pubsub(node, "egodrive/observation", ObservationV1, 32).subscriber_builder().create()
-    commands = open_pubsub(node, "egodrive/command", CommandV1, 0).publisher_builder().create()
+    node, observations, commands = connect(args.domain, args.name, ObservationV1, CommandV1)
     # Wakes a blocking simulator at once (it would otherwise notice the command within 20 ms).
     wake_sim = (
         node.service_builder(iox2.ServiceName.new("egodrive/wake/sim"))

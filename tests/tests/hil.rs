@@ -214,8 +214,10 @@ fn issue7_python_client_on_the_pypi_bindings_answers_observations() {
     let config = d.config().unwrap();
     let observer = Services::open(&d, Role::Observer).unwrap();
     let steps = observer.steps.subscriber_builder().create().unwrap();
-    // The client connects under a node name of its own, and takes twice the decision period (100 ms) per answer: lock-step must
-    // wait for it. It starts first, so lock-step has someone to wait for from step 0.
+    // The client connects with scripts/hil_snippet.py (the README's snippet, so this runs it)
+    // under a node name of its own, and takes twice the decision period (100 ms) per answer:
+    // lock-step must wait for it. It starts first, so lock-step has someone to wait for from
+    // step 0.
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/hil_client.py");
     let client = Command::new(&python)
         .arg(&script)
