@@ -9,10 +9,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::TrainConfig;
+use crate::error::TrainError;
 use crate::learner::{Learner, Minibatch, StepSettings};
 use crate::loss::RatioMode;
 use crate::model::ActorCritic;
-use crate::trainer::{TrainError, train};
+use crate::run::train;
 
 /// PPO update throughput.
 #[derive(Debug, Clone, Serialize)]

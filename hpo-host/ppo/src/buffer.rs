@@ -10,7 +10,7 @@ use crate::gae::{SegmentEnd, gae};
 pub struct Step {
     /// Network input: downsampled RGB bytes, CHW.
     pub input: Vec<u8>,
-    /// The network's ego inputs ([`ego_input`](crate::trainer::ego_input)); empty for a
+    /// The network's ego inputs ([`ego_input`](crate::input::ego_input)); empty for a
     /// network without.
     pub ego: Vec<f32>,
     /// Raw action taken (before the safety cage's clamp).

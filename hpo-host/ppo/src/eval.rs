@@ -10,7 +10,7 @@ use egodrive_sim::{PolicyDriver, VecEnv};
 use serde::Serialize;
 
 use crate::config::TrainConfig;
-use crate::trainer::TrainError;
+use crate::error::TrainError;
 
 /// First held-out seed. Training resets the simulator once, from the run's seed (a small
 /// number), and never again, so evaluation seeds from here on are never trained on.

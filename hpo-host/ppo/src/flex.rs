@@ -1,5 +1,5 @@
-//! What our own operations on burn's flex CPU backend share ([`crate::first_conv`],
-//! [`crate::row_conv`]): where they run, the host view of a tensor's values, and the matrix
+//! What our own operations on burn's flex CPU backend share (the first and the second
+//! convolution, `first_conv` and `row_conv`, which build on this module): where they run, the host view of a tensor's values, and the matrix
 //! product they call.
 
 use std::borrow::Cow;

@@ -128,14 +128,14 @@ pub fn action_of(t: &Trajectory, cfg: &TrajectoryConfig) -> [f32; ACTION_DIM] {
 }
 
 /// Labelled decisions for a behaviour-cloning fit: network inputs (bytes, CHW, `side`² pixels
-/// per channel, as [`network_input`](crate::trainer::network_input) makes them) and one action
+/// per channel, as [`network_input`](crate::input::network_input) makes them) and one action
 /// label per decision.
 #[derive(Debug, Clone, Copy)]
 pub struct Demonstrations<'a> {
     /// The decisions' network inputs, one after another.
     pub images: &'a [u8],
     /// The decisions' ego inputs, the network's `ego_inputs` each ([`ego_input`](
-    /// crate::trainer::ego_input)); empty for a network without.
+    /// crate::input::ego_input)); empty for a network without.
     pub ego: &'a [f32],
     /// The decisions' labels, [`ACTION_DIM`] each.
     pub labels: &'a [f32],

@@ -30,7 +30,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 
 use crate::rollout::Rollout;
 
-use crate::trainer::TrainError;
+use crate::error::TrainError;
 pub use egodrive_ipc::RuntimeSettings as IpcRuntimeSettings;
 
 /// How the trainer reaches the simulator and the node.

@@ -5,7 +5,63 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::trainer::UpdateMetrics;
+/// One row of the per-update metrics.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[allow(missing_docs)] // each field is the metric its name says; units in the CSV header
+pub struct UpdateMetrics {
+    pub update: usize,
+    pub env_steps: u64,
+    pub episodes: usize,
+    pub mean_return: f32,
+    pub std_return: f32,
+    pub max_return: f32,
+    pub mean_length: f32,
+    pub policy_loss: f32,
+    pub value_loss: f32,
+    pub entropy: f32,
+    pub approx_kl: f32,
+    pub clip_fraction: f32,
+    pub learning_rate: f64,
+    pub beta: f64,
+    pub epsilon: f64,
+    pub reject_rate: f32,
+    pub intervention_rate: f32,
+    pub steps_per_second: f32,
+    /// The imitation term (before its weight) averaged over the update's minibatches; 0 when
+    /// imitation is off.
+    #[serde(default)]
+    pub imitation_loss: f32,
+    /// The imitation term's weight in this update.
+    #[serde(default)]
+    pub imitation_weight: f32,
+    /// The objective after this update: the mean return of the most recent
+    /// `ppo.objective_episodes` episodes ([`recent_return`]); NaN in rows written before it was.
+    #[serde(default = "not_measured")]
+    pub objective: f32,
+}
+
+fn not_measured() -> f32 {
+    f32::NAN
+}
+
+/// The mean return of the most recent episodes in `metrics`: those of the latest updates, back
+/// until at least `episodes` are pooled (all of them when fewer ended). NaN when none ended.
+///
+/// Pooled from each update's mean and episode count, so a resumed run, whose checkpoint holds
+/// the metrics, continues the same objective.
+pub fn recent_return(metrics: &[UpdateMetrics], episodes: usize) -> f32 {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for m in metrics.iter().rev() {
+        if count >= episodes {
+            break;
+        }
+        if m.episodes > 0 && m.mean_return.is_finite() {
+            sum += f64::from(m.mean_return) * m.episodes as f64;
+            count += m.episodes;
+        }
+    }
+    if count == 0 { f32::NAN } else { (sum / count as f64) as f32 }
+}
 
 /// Why metrics could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -102,4 +158,41 @@ pub fn learning_curve_svg(metrics: &[UpdateMetrics], title: &str, path: &Path) -
         .map_err(|e| perr(e.to_string()))?;
     root.present().map_err(|e| perr(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows of (mean return, episodes), one per update.
+    fn rows(updates: &[(f32, usize)]) -> Vec<UpdateMetrics> {
+        updates
+            .iter()
+            .enumerate()
+            .map(|(update, &(mean_return, episodes))| UpdateMetrics {
+                update,
+                mean_return,
+                episodes,
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_objective_pools_the_latest_updates_episodes() {
+        let m = rows(&[(10.0, 2), (100.0, 1), (f32::NAN, 0), (40.0, 4)]);
+        // One episode: the last update's mean, as the paper's per-update objective.
+        assert_eq!(recent_return(&m, 1), 40.0);
+        // Five: back over the update with no episode to the one of 100: (4·40 + 100) / 5.
+        assert_eq!(recent_return(&m, 5), 52.0);
+        // More than ended: all of them, (2·10 + 100 + 4·40) / 7.
+        assert_eq!(recent_return(&m, 50), 40.0);
+        // A fluke update of 6 episodes moves the objective by about a quarter of its excess.
+        let fluke = rows(&[(100.0, 10), (100.0, 10), (190.0, 6), (105.0, 10)]);
+        let pooled = recent_return(&fluke, 25);
+        assert!((pooled - (1050.0 + 1140.0 + 1000.0) / 26.0).abs() < 1e-4, "{pooled}");
+        assert!(pooled < 123.0);
+        assert!(recent_return(&rows(&[(f32::NAN, 0)]), 50).is_nan());
+        assert!(recent_return(&[], 50).is_nan());
+    }
 }

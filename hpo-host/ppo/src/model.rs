@@ -13,6 +13,7 @@
 //! the keep plan and swaps a change in where the cage would stop it for an obstacle.
 
 use crate::row_conv::{PatchGrid, row_conv};
+use crate::seeding::seeded_draw;
 use burn::module::{ModuleVisitor, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig};
@@ -24,7 +25,6 @@ use egodrive_shared::dims::{
 };
 use egodrive_shared::network::TensorKind;
 use egodrive_shared::{NetworkShape, WeightFile};
-use std::sync::{Mutex, PoisonError};
 
 /// ML-Agents' clamp of the log standard deviation (the runtime applies the same).
 pub const LOG_STD_RANGE: (f32, f32) = (-20.0, 2.0);
@@ -72,21 +72,6 @@ pub struct ActorCriticOutput {
     pub log_std: Tensor<1>,
     /// `[batch]`
     pub value: Tensor<1>,
-}
-
-/// Runs `draw` right after seeding burn's random number generator with `seed`, with no other
-/// seeded draw of this process in between; `draw` must not call this again (it would wait
-/// on itself).
-///
-/// burn's CPU backend keeps one generator per process (`Device::seed` resets it), so two
-/// threads that each seed and then draw, the tests of one test binary or a caller's pool of
-/// trainings, interleave their draws and start from weights that no seed names. Every draw
-/// from it in this crate goes through here.
-pub fn seeded_draw<T>(device: &Device, seed: u64, draw: impl FnOnce() -> T) -> T {
-    static GENERATOR: Mutex<()> = Mutex::new(());
-    let _turn = GENERATOR.lock().unwrap_or_else(PoisonError::into_inner);
-    device.seed(seed);
-    draw()
 }
 
 /// Initialises every parameter now: burn defers a parameter's random draw to its first use,

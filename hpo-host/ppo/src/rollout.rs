@@ -8,7 +8,7 @@ use egodrive_runtime::{Mode, Runtime};
 use egodrive_shared::{Command, Observation};
 use egodrive_sim::{AgentStep, SimConfig, VecEnv, World};
 
-use crate::trainer::TrainError;
+use crate::error::TrainError;
 
 /// A source of experience for the PPO loop.
 pub trait Rollout {

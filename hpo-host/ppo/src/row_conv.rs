@@ -268,7 +268,7 @@ impl<B: RowConvBackend, C: CheckpointStrategy> RowConvBackend for Autodiff<B, C>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::seeded_draw;
+    use crate::seeding::seeded_draw;
     use burn::tensor::Distribution;
 
     /// The convolution by burn's own operations: a `select` of the patches' rows, then a

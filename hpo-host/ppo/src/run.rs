@@ -1,12 +1,15 @@
-//! A training run on disk: the config (with its seed), the per-update metrics CSV, the best
-//! and final policies in the runtime's weight format, and the learning curve, in one folder.
+//! A training run: its stages in order (the `[dagger]` fit, then PPO), in this process
+//! ([`train`], [`train_with`]) or on disk ([`train_to_dir`]: the config with its seed, the
+//! per-update metrics CSV, the DAgger fit, the best and final policies in the runtime's weight
+//! format, the checkpoint and the learning curve, in one folder).
 
 use std::path::{Path, PathBuf};
 
 use crate::config::TrainConfig;
-use crate::metrics::{MetricsError, MetricsLog, learning_curve_svg};
-use crate::rollout::InProcess;
-use crate::trainer::{Checkpoint, TrainError, TrainReport, train_from};
+use crate::error::TrainError;
+use crate::metrics::{MetricsError, MetricsLog, UpdateMetrics, learning_curve_svg};
+use crate::rollout::{InProcess, Rollout};
+use crate::trainer::{Checkpoint, TrainReport, needs_start_policy, train_from};
 
 /// Why a run could not complete.
 #[derive(Debug, thiserror::Error)]
@@ -140,6 +143,31 @@ fn pretrain_to_dir(
     Ok(bytes)
 }
 
+/// Trains a policy with `cfg` in this process; `on_update` sees each update's metrics as they come.
+pub fn train(cfg: &TrainConfig, mut on_update: impl FnMut(&UpdateMetrics)) -> Result<TrainReport, TrainError> {
+    cfg.check()?;
+    let mut rollout = InProcess::new(cfg.sim.clone())?;
+    train_with(cfg, &mut rollout, None, |m, _| on_update(m))
+}
+
+/// Trains a policy with `cfg` on the experience of `rollout` (in-process or over a
+/// transport), from scratch or from `resume`; after each update `on_update` sees its metrics
+/// and the checkpoint to persist. A `[dagger]` stage is fitted first, where the run needs it
+/// ([`needs_start_policy`]), and PPO starts from its fit ([`train_from`]).
+pub fn train_with(
+    cfg: &TrainConfig,
+    rollout: &mut dyn Rollout,
+    resume: Option<Checkpoint>,
+    on_update: impl FnMut(&UpdateMetrics, &Checkpoint),
+) -> Result<TrainReport, TrainError> {
+    cfg.check()?;
+    let fitted = match &cfg.dagger {
+        Some(d) if needs_start_policy(cfg, resume.is_some()) => Some(crate::dagger::pretrain(cfg, d, |_| {})?),
+        _ => None,
+    };
+    train_from(cfg, rollout, resume, fitted.as_deref(), on_update)
+}
+
 /// Trains with `cfg` into `dir` (created if missing), with a progress bar unless `quiet`.
 /// With `resume`, a run already in `dir` continues from its last checkpoint.
 pub fn train_to_dir(cfg: &TrainConfig, dir: &Path, quiet: bool, resume: bool) -> Result<TrainReport, RunError> {
@@ -154,7 +182,7 @@ pub fn train_to_dir_with(
     dir: &Path,
     quiet: bool,
     resume: bool,
-    rollout: &mut dyn crate::rollout::Rollout,
+    rollout: &mut dyn Rollout,
 ) -> Result<TrainReport, RunError> {
     std::fs::create_dir_all(dir).map_err(|source| RunError::Io { path: dir.to_owned(), source })?;
     let files = RunFiles::in_dir(dir);
@@ -167,7 +195,7 @@ pub fn train_to_dir_with(
             .is_some_and(|saved| &saved == cfg);
     write(&files.config, toml::to_string(cfg)?.as_bytes())?;
     let pretrained = match &cfg.dagger {
-        Some(d) if crate::trainer::needs_start_policy(cfg, checkpoint.is_some()) => {
+        Some(d) if needs_start_policy(cfg, checkpoint.is_some()) => {
             Some(pretrain_to_dir(cfg, d, &files, quiet, same_run)?)
         }
         _ => None,

@@ -5,8 +5,8 @@
 use burn::prelude::*;
 use egodrive_ppo::dagger::{DaggerConfig, average_policies, plan_of, pretrain};
 use egodrive_ppo::imitation::Expert;
+use egodrive_ppo::input::{ego_input, network_input};
 use egodrive_ppo::run::{RunFiles, train_to_dir};
-use egodrive_ppo::trainer::{ego_input, network_input};
 use egodrive_ppo::{ActorCritic, TrainConfig};
 use egodrive_runtime::{Runtime, RuntimeConfig};
 use egodrive_shared::WeightFile;

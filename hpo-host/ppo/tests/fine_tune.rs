@@ -3,8 +3,8 @@
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use egodrive_ppo::model::seeded_draw;
-use egodrive_ppo::trainer::TrainError;
+use egodrive_ppo::TrainError;
+use egodrive_ppo::seeding::seeded_draw;
 mod common;
 
 use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};

@@ -13,8 +13,8 @@ use egodrive_ppo::imitation::{Demonstrations, Expert, ImitationConfig, action_of
 use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
 use egodrive_ppo::loss::RatioMode;
 use egodrive_ppo::rollout::{InProcess, Rollout};
-use egodrive_ppo::trainer::{TrainError, train_with};
 use egodrive_ppo::{ActorCritic, Preset, TrainConfig, train};
+use egodrive_ppo::{TrainError, train_with};
 use egodrive_runtime::{Mode, Runtime, expand};
 use egodrive_shared::dims::ACTION_DIM;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};

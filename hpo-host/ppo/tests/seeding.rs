@@ -1,6 +1,6 @@
 //! Trainings on parallel threads of one process: each starts from its own seed's weights and
 //! ends where it ends when it runs alone. burn draws initial weights from one generator per
-//! process, so without `model::seeded_draw` two runs that seed and draw at once interleave
+//! process, so without `seeding::seeded_draw` two runs that seed and draw at once interleave
 //! their draws.
 
 mod common;

@@ -7,8 +7,9 @@ use burn::tensor::TensorData;
 use egodrive_ppo::ActorCritic;
 use egodrive_ppo::learner::{Learner, Minibatch, StepSettings};
 use egodrive_ppo::loss::{RatioMode, Targets, log_prob, ppo_loss};
-use egodrive_ppo::model::{driven_plan, ego_tensor, seeded_draw};
-use egodrive_ppo::trainer;
+use egodrive_ppo::model::{driven_plan, ego_tensor};
+use egodrive_ppo::seeding::seeded_draw;
+use egodrive_ppo::{input, trainer};
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{CameraModel, Command, WeightFile};
@@ -46,7 +47,7 @@ fn export_round_trips_and_log_probs_match_the_runtime() {
             let mut cmd = Command::default();
             rt.step(&obs, Mode::Sampled(noise), obs.header.timestamp_ns, &mut cmd);
             xs.extend(input(&obs, 2));
-            ego.extend(trainer::ego_input(&obs, shape.ego_inputs as usize));
+            ego.extend(input::ego_input(&obs, shape.ego_inputs as usize));
             acts.extend(cmd.policy.raw_action);
             lps.extend(cmd.policy.log_prob);
         }
@@ -93,7 +94,7 @@ fn a_network_of_three_plans_rates_the_plan_the_runtime_drove() {
         // The trainer's path: the command's knots go with the sample into the minibatch.
         let p = &cmd.policy;
         for batch in [&mut with_plan, &mut without] {
-            batch.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, 1.0, 0.0, p.value);
+            batch.push(&input::network_input(&obs, 2), &p.raw_action, &p.log_prob, 1.0, 0.0, p.value);
         }
         with_plan.push_driven(&p.mean);
     }
@@ -157,11 +158,11 @@ fn a_sampled_plan_choice_is_an_action_ppo_learns() {
         rt.step(&obs, Mode::SampledChoice { noise, choice: *u }, obs.header.timestamp_ns, &mut cmd);
         assert!(!cmd.safety.flags.contains(egodrive_shared::SafetyRule::OtherPlan));
         let p = &cmd.policy;
-        batch.push(&trainer::network_input(&obs, 2), &p.raw_action, &p.log_prob, 0.0, 0.0, p.value);
+        batch.push(&input::network_input(&obs, 2), &p.raw_action, &p.log_prob, 0.0, 0.0, p.value);
         batch.push_driven(&p.mean);
         driven.push(p.mean);
         xs.extend(input(&obs, 2));
-        acted.push((trainer::network_input(&obs, 2), *p));
+        acted.push((input::network_input(&obs, 2), *p));
     }
     let learner = Learner::new(model.clone(), 1e-8, 1, 42, &device);
     let scores = learner.scores(&batch).unwrap();

@@ -9,6 +9,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::loss::RatioMode;
 
+mod dagger;
+
+pub use dagger::DaggerConfig;
+
 /// PPO hyperparameters, named as in Unity ML-Agents (the paper's names come from there).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -181,7 +185,7 @@ pub struct TrainConfig {
     /// anchor, with `ppo.anchor_weight`). Unset by default: PPO from the documented random
     /// initialisation. The `quick` preset sets it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub dagger: Option<crate::dagger::DaggerConfig>,
+    pub dagger: Option<DaggerConfig>,
 }
 
 impl Default for TrainConfig {
@@ -238,19 +242,28 @@ pub enum Preset {
     Paper,
 }
 
+impl Preset {
+    /// Every preset, in the order help texts list them.
+    pub const ALL: [Preset; 4] = [Preset::Quick, Preset::QuickPpo, Preset::QuickTrial, Preset::Paper];
+
+    /// Its name on the command line and in study files (`train --preset NAME`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Preset::Quick => "quick",
+            Preset::QuickPpo => "quick-ppo",
+            Preset::QuickTrial => "quick-trial",
+            Preset::Paper => "paper",
+        }
+    }
+}
+
 impl std::str::FromStr for Preset {
     type Err = ConfigError;
     fn from_str(s: &str) -> Result<Self, ConfigError> {
-        match s {
-            "quick" => Ok(Preset::Quick),
-            "quick-ppo" => Ok(Preset::QuickPpo),
-            "quick-trial" => Ok(Preset::QuickTrial),
-            "paper" => Ok(Preset::Paper),
-            other => Err(ConfigError {
-                key: "preset",
-                reason: format!("unknown preset `{other}` (quick, quick-ppo, quick-trial, paper)"),
-            }),
-        }
+        Preset::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+            ConfigError { key: "preset", reason: format!("unknown preset `{s}` ({})", names.join(", ")) }
+        })
     }
 }
 
@@ -317,7 +330,7 @@ impl TrainConfig {
                 // A lap (1,228 m) takes about 1,600 decisions at the expert's 6.5 m/s: episodes
                 // this long let `eval` count laps on the preset's own config.
                 c.sim.max_episode_steps = 2000;
-                c.dagger = Some(crate::dagger::DaggerConfig::default());
+                c.dagger = Some(DaggerConfig::default());
                 c.ppo = PpoConfig {
                     learning_rate: 1e-5,
                     initial_log_std: Some(-4.0),
