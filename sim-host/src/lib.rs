@@ -16,7 +16,8 @@
 //! - [`camera`] and [`noise`]: the ray-cast segmentation camera (the shared
 //!   [`CameraModel`](egodrive_shared::CameraModel)) and the perception noise;
 //! - [`reward`]: every reward term, weighted, with a [`RewardBreakdown`] per step;
-//! - [`world`]: the state of everything and the stage order of a step;
+//! - [`world`]: the state of everything, the stage order of a step and what it meant for each
+//!   agent ([`AgentStep`]);
 //! - [`env`]: [`VecEnv`], the N-agent interface (reset, step, observations);
 //! - [`drivers`]: the scripted [`BaselineDriver`] (privileged ground truth), a uniform random
 //!   driver and a policy-file driver, all emitting [`Command`](egodrive_shared::Command)s;
@@ -65,8 +66,9 @@ pub use config::{
 };
 pub use controller::{ControllerVerdict, RejectReason, RejectionCounts};
 pub use drivers::{BaselineDriver, PolicyDriver, RandomDriver};
-pub use env::{AgentStep, VecEnv};
+pub use env::VecEnv;
 pub use error::{ConfigError, SimError};
 pub use reward::RewardBreakdown;
 pub use track::{Frenet, Pose, Track};
+pub use world::AgentStep;
 pub use world::World;

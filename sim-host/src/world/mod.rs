@@ -6,7 +6,10 @@
 //! stage ([`crate::reward`]), the spawn stage (obstacles passed or hit go ahead again, ended
 //! episodes restart) and the observation stage (camera, then noise).
 
+mod agent_step;
 pub mod physics;
+
+pub use agent_step::AgentStep;
 
 use egodrive_shared::dims::TRAJECTORY_POINTS;
 use egodrive_shared::{Command, EgoState, Observation, SegmentationImage, Trajectory};
@@ -14,7 +17,6 @@ use egodrive_shared::{Command, EgoState, Observation, SegmentationImage, Traject
 use crate::camera::{Camera, ClassFrame, TaggedSolid};
 use crate::config::{STALL_SPEED, SimConfig};
 use crate::controller::{Controller, RejectReason};
-use crate::env::AgentStep;
 use crate::noise::{self, NoiseStats};
 use crate::obstacle::Obstacle;
 use crate::reward::{self, RewardBreakdown, StepOutcome, disturbance_rating};
