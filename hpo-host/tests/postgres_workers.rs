@@ -1,16 +1,16 @@
 //! Studies across machines (issue #8): real `egodrive-hpo worker` processes sharing a real
-//! PostgreSQL server that the test starts on loopback (see `support/pg_server.rs`; skipped
+//! PostgreSQL server that the test starts on loopback (see `study/tests/support/pg_server.rs`; skipped
 //! where PostgreSQL is not installed unless `EGODRIVE_REQUIRE_POSTGRES=1`, as in CI).
 //!
 //! The objective is Branin run through a shell wrapper that first appends the trial number to
 //! an evaluation log, so the tests can count how many times each trial really ran.
 #![cfg(unix)]
 
-#[path = "support/pg_server.rs"]
+#[path = "../study/tests/support/pg_server.rs"]
 mod pg_server;
 
-use egodrive_hpo::storage::postgres::PostgresStore;
-use egodrive_hpo::storage::{Phase, SqliteStore, StudyStore, TrialRecord, TrialState};
+use egodrive_study::storage::postgres::PostgresStore;
+use egodrive_study::storage::{Phase, SqliteStore, StudyStore, TrialRecord, TrialState};
 use pg_server::PgServer;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

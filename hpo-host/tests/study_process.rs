@@ -2,7 +2,7 @@
 //! (Unix only: the resume test sends SIGKILL).
 #![cfg(unix)]
 
-use egodrive_hpo::storage::{SqliteStore, StudyStore, TrialRecord, TrialState};
+use egodrive_study::storage::{SqliteStore, StudyStore, TrialRecord, TrialState};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -115,7 +115,7 @@ fn a_sigkilled_study_resumes_without_losing_or_repeating_trials() {
             assert_ne!(a.unit, b.unit, "trials {} and {} have the same point", a.number, b.number);
         }
     }
-    assert_eq!(after.iter().filter(|t| t.phase == egodrive_hpo::storage::Phase::Initial).count(), 8);
+    assert_eq!(after.iter().filter(|t| t.phase == egodrive_study::storage::Phase::Initial).count(), 8);
     // Every trial's child reported the curve it computed.
     assert!(after.iter().all(|t| t.curve.len() == 1 && t.curve[0] == t.value.expect("complete")));
     // The finished study wrote its report next to its file, covering every trial.

@@ -2,10 +2,10 @@
 //! names: a cold fit on 400 points in 6-D, and one q = 4 ask from 380 points.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use egodrive_hpo::design::{MaximinLatinHypercube, SamplingMethod};
-use egodrive_hpo::engine::{Direction, Optimizer, OptimizerSettings};
-use egodrive_hpo::gp::{GaussianProcess, GpConfig};
-use egodrive_hpo::synthetic::SyntheticFunction;
+use egodrive_study::design::{MaximinLatinHypercube, SamplingMethod};
+use egodrive_study::engine::{Direction, Optimizer, OptimizerSettings};
+use egodrive_study::gp::{GaussianProcess, GpConfig};
+use egodrive_study::synthetic::SyntheticFunction;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;

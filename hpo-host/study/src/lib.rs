@@ -1,16 +1,18 @@
-//! # egodrive-hpo
+//! # egodrive-study
 //!
-//! egodrive's hyperparameter study: Efficient Global Optimization (EGO) after the paper in
+//! egodrive's hyperparameter study engine: Efficient Global Optimization (EGO) after the paper in
 //! `shared/seed/` — a maximin Latin-hypercube initial design, a Gaussian-process surrogate
 //! with the paper's Gaussian ARD kernel and a fitted nugget, expected improvement (LogEI) and
 //! q-point batches (Kriging believer, constant liar, Monte-Carlo qEI), trials in child
-//! processes on parallel slots, and a resumable SQLite study file. The PPO trainer
-//! (crate `egodrive-ppo`) is the objective [`objective::ObjectiveSpec::PpoTrainer`]; synthetic
-//! and command objectives serve tests, benchmarks and other training scripts.
+//! processes on parallel slots, and a resumable SQLite study file. It builds without the
+//! deep-learning stack: the PPO trainer is a child process like any other objective
+//! ([`objective::ObjectiveSpec::PpoTrainer`] names the `egodrive-hpo train` child, which the
+//! `egodrive-hpo` binary provides); synthetic and command objectives serve tests, benchmarks
+//! and other training scripts.
 //!
 //! ```
-//! use egodrive_hpo::engine::{Direction, Optimizer, OptimizerSettings};
-//! use egodrive_hpo::synthetic::SyntheticFunction;
+//! use egodrive_study::engine::{Direction, Optimizer, OptimizerSettings};
+//! use egodrive_study::synthetic::SyntheticFunction;
 //!
 //! let f = SyntheticFunction::Branin;
 //! let space = f.space().check()?;
@@ -61,5 +63,3 @@ pub mod storage;
 pub mod study;
 pub mod synthetic;
 pub mod worker;
-
-pub use egodrive_runtime as runtime;

@@ -59,7 +59,8 @@ pub enum ObjectiveSpec {
     /// The PPO trainer on the built-in simulator: each trial is `egodrive-hpo train --trial`
     /// on a training preset or config file, with the trial's hyperparameters applied.
     PpoTrainer {
-        /// A training preset (`quick`, `paper`); used when `config` is absent.
+        /// A training preset of `egodrive-hpo train --preset` (`quick-trial`, `paper`, ...);
+        /// used when `config` is absent.
         #[serde(default)]
         preset: Option<String>,
         /// A training config file (TOML), relative to the working directory.
@@ -77,12 +78,6 @@ pub enum ObjectiveError {
     /// The PPO objective names neither a preset nor a config file, or both.
     #[error("the ppo-trainer objective needs exactly one of `preset` and `config`")]
     PpoTrainerSource,
-    /// The PPO objective names a preset that does not exist.
-    #[error("unknown training preset {name:?} (quick, quick-ppo, quick-trial, paper)")]
-    UnknownTrainingPreset {
-        /// The name given.
-        name: String,
-    },
     /// Noise must be finite and non-negative.
     #[error("noise_sd must be finite and >= 0, got {value}")]
     BadNoise {
@@ -152,12 +147,9 @@ impl ObjectiveSpec {
             }
             ObjectiveSpec::PpoTrainer { preset, config, timeout_s } => {
                 let source = match (preset, config) {
-                    (Some(name), None) => {
-                        if !matches!(name.as_str(), "quick" | "quick-ppo" | "quick-trial" | "paper") {
-                            return Err(ObjectiveError::UnknownTrainingPreset { name: name.clone() });
-                        }
-                        vec!["--preset".to_owned(), name.clone()]
-                    }
+                    // The preset's name is the trainer's to check (`egodrive-hpo` does, before a
+                    // study starts): the engine does not know the trainer's presets.
+                    (Some(name), None) => vec!["--preset".to_owned(), name.clone()],
                     (None, Some(path)) => vec!["--config".to_owned(), path.display().to_string()],
                     _ => return Err(ObjectiveError::PpoTrainerSource),
                 };
@@ -224,6 +216,10 @@ pub struct TrialOutput {
     /// The learning curve, if reported.
     #[serde(default)]
     pub curve: Vec<f64>,
+    /// The budget of updates the trial ran under, if it has one (the PPO trainer reports its
+    /// `max_updates`): the report counts a curve shorter than it as stopped early.
+    #[serde(default)]
+    pub max_updates: Option<u64>,
 }
 
 /// Why a trial child did not produce a value.
@@ -276,7 +272,7 @@ pub enum RunError {
 pub fn parse_output(stdout: &str) -> Result<TrialOutput, RunError> {
     let last = stdout.lines().rev().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
     let parsed = if let Ok(v) = last.parse::<f64>() {
-        Some(TrialOutput { value: v, curve: Vec::new() })
+        Some(TrialOutput { value: v, curve: Vec::new(), max_updates: None })
     } else {
         serde_json::from_str::<TrialOutput>(last).ok()
     };

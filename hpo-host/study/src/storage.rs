@@ -38,7 +38,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The newest schema version this build writes and reads (the last of [`MIGRATIONS`]).
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 /// One step of the schema.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,6 +85,11 @@ pub const MIGRATIONS: &[Migration] = &[
                   id BIGINT PRIMARY KEY CHECK (id = 1), worker_id TEXT NOT NULL,
                   since DOUBLE PRECISION NOT NULL, lease_until DOUBLE PRECISION NOT NULL);",
     },
+    Migration {
+        version: 3,
+        name: "a trial's update budget, as its trainer reported it",
+        sql: "ALTER TABLE trials ADD COLUMN max_updates BIGINT;",
+    },
 ];
 
 /// The table that records applied migrations (both backends).
@@ -93,7 +98,7 @@ pub(crate) const MIGRATIONS_TABLE: &str = "CREATE TABLE IF NOT EXISTS schema_mig
 
 /// The trial columns every backend selects, in [`RawTrial`]'s order.
 pub(crate) const TRIAL_COLUMNS: &str = "number, phase, state, unit_json, params_json, seed, value, curve_json, error, \
-    attempts, created_at, started_at, finished_at, ask_batch, propose_seconds, worker_id";
+    attempts, created_at, started_at, finished_at, ask_batch, propose_seconds, worker_id, max_updates";
 
 /// Which phase of the study a trial belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -217,6 +222,9 @@ pub struct TrialRecord {
     pub value: Option<f64>,
     /// Learning curve as reported.
     pub curve: Vec<f64>,
+    /// The budget of updates the trial ran under, as its trainer reported it (the trial
+    /// protocol's `max_updates`); `None` for objectives that report none.
+    pub max_updates: Option<u64>,
     /// Why it failed.
     pub error: Option<String>,
     /// Times it was started.
@@ -253,6 +261,7 @@ pub(crate) struct RawTrial {
     pub ask_batch: Option<i64>,
     pub propose_seconds: Option<f64>,
     pub worker: Option<String>,
+    pub max_updates: Option<i64>,
 }
 
 impl RawTrial {
@@ -268,6 +277,7 @@ impl RawTrial {
             seed: self.seed as u64,
             value: self.value,
             curve: from_json("curve_json", &self.curve)?,
+            max_updates: self.max_updates.map(|m| m as u64),
             error: self.error,
             attempts: self.attempts as u32,
             created_at: self.created_at,
@@ -325,6 +335,8 @@ pub enum TrialOutcome {
         value: f64,
         /// Curve.
         curve: Vec<f64>,
+        /// The update budget the trial reported, if any.
+        max_updates: Option<u64>,
     },
     /// Without a usable value.
     Failed {
@@ -755,6 +767,7 @@ impl SqliteStore {
             ask_batch: r.get(13)?,
             propose_seconds: r.get(14)?,
             worker: r.get(15)?,
+            max_updates: r.get(16)?,
         })
     }
 }
@@ -832,9 +845,10 @@ impl StudyStore for SqliteStore {
 
     fn finish_trial(&mut self, number: u64, outcome: &TrialOutcome, at: f64) -> Result<(), StoreError> {
         let n = match outcome {
-            TrialOutcome::Complete { value, curve } => self.conn.execute(
-                "UPDATE trials SET state = 'complete', value = ?2, curve_json = ?3, error = NULL, finished_at = ?4 WHERE number = ?1",
-                params![number as i64, value, json("curve_json", curve)?, at],
+            TrialOutcome::Complete { value, curve, max_updates } => self.conn.execute(
+                "UPDATE trials SET state = 'complete', value = ?2, curve_json = ?3, error = NULL, finished_at = ?4,
+                     max_updates = ?5 WHERE number = ?1",
+                params![number as i64, value, json("curve_json", curve)?, at, max_updates.map(|m| m as i64)],
             )?,
             TrialOutcome::Failed { error } => self.conn.execute(
                 "UPDATE trials SET state = 'failed', value = NULL, error = ?2, finished_at = ?3 WHERE number = ?1",
@@ -952,10 +966,17 @@ impl StudyStore for SqliteStore {
     fn finish_claimed(&mut self, number: u64, worker_id: &str, outcome: &TrialOutcome) -> Result<bool, StoreError> {
         let now = unix_now();
         let n = match outcome {
-            TrialOutcome::Complete { value, curve } => self.conn.execute(
+            TrialOutcome::Complete { value, curve, max_updates } => self.conn.execute(
                 "UPDATE trials SET state = 'complete', value = ?3, curve_json = ?4, error = NULL, finished_at = ?5,
-                     lease_until = NULL WHERE number = ?1 AND worker_id = ?2 AND state = 'running'",
-                params![number as i64, worker_id, value, json("curve_json", curve)?, now],
+                     lease_until = NULL, max_updates = ?6 WHERE number = ?1 AND worker_id = ?2 AND state = 'running'",
+                params![
+                    number as i64,
+                    worker_id,
+                    value,
+                    json("curve_json", curve)?,
+                    now,
+                    max_updates.map(|m| m as i64)
+                ],
             )?,
             TrialOutcome::Failed { error } => self.conn.execute(
                 "UPDATE trials SET state = 'failed', value = NULL, error = ?3, finished_at = ?4, lease_until = NULL
@@ -1127,7 +1148,9 @@ pub(crate) mod conformance {
         assert_eq!(store.header().expect("reads"), Some(header()));
         assert!(matches!(store.create(&header(), &[]), Err(StoreError::AlreadyCreated)));
         store.start_trial(1, 5.0).expect("starts");
-        store.finish_trial(1, &TrialOutcome::Complete { value: 3.5, curve: vec![1.0, 3.5] }, 6.0).expect("finishes");
+        store
+            .finish_trial(1, &TrialOutcome::Complete { value: 3.5, curve: vec![1.0, 3.5], max_updates: Some(300) }, 6.0)
+            .expect("finishes");
         store.start_trial(2, 5.0).expect("starts");
         store.finish_trial(2, &TrialOutcome::Failed { error: "NaN".into() }, 7.0).expect("finishes");
         let fit = FitRecord {
@@ -1150,8 +1173,8 @@ pub(crate) mod conformance {
         let trials = store.trials().expect("reads");
         assert_eq!(trials.len(), 3);
         assert_eq!(
-            (trials[0].state, trials[0].value, trials[0].curve.clone()),
-            (TrialState::Complete, Some(3.5), vec![1.0, 3.5])
+            (trials[0].state, trials[0].value, trials[0].curve.clone(), trials[0].max_updates),
+            (TrialState::Complete, Some(3.5), vec![1.0, 3.5], Some(300))
         );
         assert_eq!((trials[1].state, trials[1].error.as_deref()), (TrialState::Failed, Some("NaN")));
         assert_eq!((trials[2].state, trials[2].phase, trials[2].ask_batch), (TrialState::Queued, Phase::Ego, Some(1)));
@@ -1163,7 +1186,9 @@ pub(crate) mod conformance {
         store.create(&header(), &[trial(Phase::Initial, 1.0), trial(Phase::Initial, 2.0)]).expect("creates");
         store.start_trial(1, 1.0).expect("starts");
         store.start_trial(2, 1.0).expect("starts");
-        store.finish_trial(2, &TrialOutcome::Complete { value: 1.0, curve: vec![] }, 2.0).expect("finishes");
+        store
+            .finish_trial(2, &TrialOutcome::Complete { value: 1.0, curve: vec![], max_updates: None }, 2.0)
+            .expect("finishes");
         assert_eq!(store.requeue_running().expect("requeues"), 1);
         let t = store.trials().expect("reads");
         assert_eq!((t[0].state, t[0].attempts), (TrialState::Queued, 1));
@@ -1171,7 +1196,7 @@ pub(crate) mod conformance {
     }
 
     fn outcome(v: f64) -> TrialOutcome {
-        TrialOutcome::Complete { value: v, curve: vec![v] }
+        TrialOutcome::Complete { value: v, curve: vec![v], max_updates: None }
     }
 
     /// Claims hand each queued trial to one worker, in number order; results are fenced by
@@ -1289,7 +1314,7 @@ mod tests {
     }
 
     /// A file written before `schema_migrations` (schema 1, `user_version = 1`) opens: its
-    /// trials are kept and migration 2 is applied.
+    /// trials are kept and migrations 2 and 3 are applied.
     #[test]
     fn a_schema_1_file_is_migrated_in_place() {
         let dir = tempfile::tempdir().expect("tempdir");
@@ -1312,13 +1337,13 @@ mod tests {
             .expect("writes a schema-1 file");
         }
         let mut s = SqliteStore::open(&path).expect("migrates");
-        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2]);
+        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3]);
         let t = s.trials().expect("reads");
-        assert_eq!((t.len(), t[0].value, t[0].worker.clone()), (1, Some(2.5), None));
+        assert_eq!((t.len(), t[0].value, t[0].worker.clone(), t[0].max_updates), (1, Some(2.5), None, None));
         s.register_worker(&WorkerInfo { worker_id: "w".into(), host: "h".into(), pid: 1, slots: 1 })
             .expect("new table");
         drop(s);
-        assert_eq!(SqliteStore::open(&path).expect("reopens").applied_migrations().expect("reads"), vec![1, 2]);
+        assert_eq!(SqliteStore::open(&path).expect("reopens").applied_migrations().expect("reads"), vec![1, 2, 3]);
     }
 
     #[test]

@@ -87,54 +87,6 @@ fn default_schedule() -> Schedule {
     Schedule::Batch
 }
 
-/// Named, complete studies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Preset {
-    /// A complete study on the built-in simulator sized for 2 cores in 30 minutes (README's main command).
-    Quick,
-    /// The paper: 200 LHS + 200 EGO trials, q = 4, 8 workers initially, then 4.
-    Paper,
-}
-
-impl Preset {
-    /// The preset's study file; both train the PPO policy on the built-in simulator.
-    pub fn spec(self) -> StudySpec {
-        match self {
-            Preset::Quick => StudySpec {
-                name: "quick".into(),
-                direction: Direction::Maximize,
-                seed: 1,
-                workers: 2,
-                initial_workers: Some(2),
-                q: Some(2),
-                schedule: Schedule::Batch,
-                // 6 LHS + 4 EGO trials of 15 PPO updates each, two at a time: ≈ 25 min on 2 cores.
-                budget: BudgetSpec { total: 10, initial: Some(6), initial_fraction: None },
-                objective: ObjectiveSpec::PpoTrainer {
-                    preset: Some("quick-trial".into()),
-                    config: None,
-                    timeout_s: Some(1200.0),
-                },
-                optimizer: OptimizerSettings::default(),
-                space: Some(SearchSpaceSpec::paper()),
-            },
-            Preset::Paper => StudySpec {
-                name: "paper".into(),
-                direction: Direction::Maximize,
-                seed: 1,
-                workers: 4,
-                initial_workers: Some(8),
-                q: Some(4),
-                schedule: Schedule::Batch,
-                budget: BudgetSpec { total: 400, initial: Some(200), initial_fraction: None },
-                objective: ObjectiveSpec::PpoTrainer { preset: Some("paper".into()), config: None, timeout_s: None },
-                optimizer: OptimizerSettings::default(),
-                space: Some(SearchSpaceSpec::paper()),
-            },
-        }
-    }
-}
-
 /// Why a study file was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StudySpecError {
@@ -497,17 +449,18 @@ pub fn run<S: StudyStore>(
         for (number, result) in done {
             running.remove(&number);
             let outcome = match result {
-                Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve },
+                Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve, max_updates: out.max_updates },
                 Err(e) => TrialOutcome::Failed { error: e.to_string() },
             };
             let at = now();
             store.finish_trial(number, &outcome, at)?;
             if let Some(t) = trials.get_mut(&number) {
                 match &outcome {
-                    TrialOutcome::Complete { value, curve } => {
+                    TrialOutcome::Complete { value, curve, max_updates } => {
                         t.state = TrialState::Complete;
                         t.value = Some(*value);
                         t.curve = curve.clone();
+                        t.max_updates = *max_updates;
                         optimizer.tell(t.unit.clone(), *value)
                     }
                     TrialOutcome::Failed { error } => {
@@ -554,6 +507,7 @@ pub fn run<S: StudyStore>(
                             seed: t.seed,
                             value: None,
                             curve: Vec::new(),
+                            max_updates: None,
                             error: None,
                             attempts: 0,
                             created_at: t.created_at,
@@ -694,23 +648,9 @@ function = "branin"
 
     #[test]
     fn the_example_study_files_check() {
-        for text in [include_str!("../studies/branin.toml"), include_str!("../studies/command.toml")] {
+        for text in [include_str!("../../studies/branin.toml"), include_str!("../../studies/command.toml")] {
             let plan = StudySpec::from_toml(text).expect("parses").check().expect("valid");
             assert!(plan.total > plan.initial);
         }
-    }
-
-    #[test]
-    fn presets_train_the_ppo_policy() {
-        for p in [Preset::Quick, Preset::Paper] {
-            let plan = p.spec().check().expect("preset checks");
-            let child = plan.objective.child_command(std::path::Path::new("egodrive-hpo"));
-            assert_eq!(&child.args[..2], ["train", "--trial"]);
-        }
-        let paper = Preset::Paper.spec();
-        assert_eq!(
-            (paper.budget.total, paper.budget.initial, paper.q, paper.initial_workers, paper.workers),
-            (400, Some(200), Some(4), Some(8), 4)
-        );
     }
 }

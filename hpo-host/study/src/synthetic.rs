@@ -8,7 +8,8 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 /// A closed-form test function, evaluated on its natural domain.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum SyntheticFunction {
     /// Branin–Hoo on `[−5, 10] × [0, 15]`; global minimum 0.397887 (three minimisers).

@@ -446,7 +446,7 @@ fn worker_loop<S: StudyStore>(
         for (number, result) in done {
             running.remove(&number);
             let outcome = match result {
-                Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve },
+                Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve, max_updates: out.max_updates },
                 Err(e) => TrialOutcome::Failed { error: e.to_string() },
             };
             if store.finish_claimed(number, me, &outcome)? {

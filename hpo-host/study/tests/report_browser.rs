@@ -10,8 +10,8 @@
 
 mod common;
 
-use egodrive_hpo::report::{Report, ReportOptions};
-use egodrive_hpo::storage::SqliteStore;
+use egodrive_study::report::{Report, ReportOptions};
+use egodrive_study::storage::SqliteStore;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

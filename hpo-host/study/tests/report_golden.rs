@@ -5,8 +5,8 @@
 
 mod common;
 
-use egodrive_hpo::report::{Report, ReportOptions, StoppedEarly};
-use egodrive_hpo::storage::{SqliteStore, TrialState};
+use egodrive_study::report::{Report, ReportOptions, StoppedEarly};
+use egodrive_study::storage::{SqliteStore, TrialState};
 
 fn report(running: bool) -> (tempfile::TempDir, Report) {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -78,12 +78,12 @@ fn a_running_study_lists_its_open_trials_but_fits_only_complete_ones() {
     assert_eq!(r.trials.len(), 65);
     assert_eq!(r.anova.as_ref().expect("ANOVA").observations, common::COMPLETE);
     assert_eq!(r.loo.after_ego.expect("fit").points, common::COMPLETE);
-    let md = egodrive_hpo::report::render::markdown(&r);
+    let md = egodrive_study::report::render::markdown(&r);
     assert!(md.contains("still running"));
     let open = r.trials.iter().filter(|t| matches!(t.state, TrialState::Running | TrialState::Queued)).count();
     assert_eq!(open, 4);
     // Every trial has a row in the all-trials table of both renderings.
-    let html = egodrive_hpo::report::render::html(&r);
+    let html = egodrive_study::report::render::html(&r);
     assert_eq!(html.matches("<td>running</td>").count(), 2);
     assert_eq!(html.matches("<td>queued</td>").count(), 2);
 }
@@ -108,7 +108,7 @@ fn the_report_is_deterministic_and_writes_every_file() {
     ] {
         assert!(names.iter().any(|n| n == want), "{want} missing from {names:?}");
     }
-    assert_eq!(egodrive_hpo::report::render::html(&r), egodrive_hpo::report::render::html(&r2));
+    assert_eq!(egodrive_study::report::render::html(&r), egodrive_study::report::render::html(&r2));
     let html = std::fs::read_to_string(out.join("report.html")).expect("reads");
     assert_eq!(html.matches("<svg").count(), 5);
     // Self-contained: no scripts, no style sheets, images or fonts loaded from anywhere.

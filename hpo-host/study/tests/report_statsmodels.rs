@@ -7,9 +7,9 @@
 
 mod common;
 
-use egodrive_hpo::report::anova::anova;
-use egodrive_hpo::report::{Report, ReportOptions};
-use egodrive_hpo::storage::SqliteStore;
+use egodrive_study::report::anova::anova;
+use egodrive_study::report::{Report, ReportOptions};
+use egodrive_study::storage::SqliteStore;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -17,7 +17,7 @@ fn python() -> PathBuf {
     if let Some(p) = std::env::var_os("EGODRIVE_PYTHON") {
         return p.into();
     }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/pyenv/bin/python");
     if venv.exists() { venv } else { PathBuf::from("python3") }
 }
 

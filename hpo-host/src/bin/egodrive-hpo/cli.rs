@@ -2,14 +2,16 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use egodrive_hpo::bench::{self, BenchObjective, BenchSettings};
-use egodrive_hpo::engine::OptimizerSettings;
-use egodrive_hpo::objective::{CommandObjective, TrialInput, TrialOutput};
-use egodrive_hpo::proposal::{BatchStrategy, Lie};
-use egodrive_hpo::space::SearchSpaceSpec;
-use egodrive_hpo::storage::{self, SqliteStore, StorageUrl, StudyStore};
-use egodrive_hpo::study::{self, Preset, StudySpec};
-use egodrive_hpo::synthetic::{SyntheticFunction, SyntheticObjective};
+use egodrive_study::bench::{self, BenchObjective, BenchSettings};
+use egodrive_study::engine::OptimizerSettings;
+use egodrive_study::objective::{CommandObjective, TrialInput, TrialOutput};
+use egodrive_study::proposal::{BatchStrategy, Lie};
+use egodrive_study::space::SearchSpaceSpec;
+use egodrive_study::storage::{self, SqliteStore, StorageUrl, StudyStore};
+use egodrive_study::study::{self, StudySpec};
+
+use crate::presets::{StudyPreset, check_trainer_objective};
+use egodrive_study::synthetic::{SyntheticFunction, SyntheticObjective};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -100,7 +102,7 @@ struct StudyArgs {
     config: Option<PathBuf>,
     /// A named study instead of a file.
     #[arg(long, value_enum)]
-    preset: Option<Preset>,
+    preset: Option<StudyPreset>,
     /// The study's SQLite file (default: <name>.sqlite next to the study file, or in the current
     /// directory), or a shared store `postgres://user@host/db` (password from PGPASSWORD or the
     /// URL): then this process creates or attaches to the study and runs as one of its workers.
@@ -200,7 +202,7 @@ struct OptimizerArgs {
     /// Additive noise sd on the synthetic function.
     #[arg(long, default_value_t = 0.0)]
     noise_sd: f64,
-    /// A command objective instead (protocol: see `egodrive_hpo::objective`); needs --space.
+    /// A command objective instead (protocol: see `egodrive_study::objective`); needs --space.
     #[arg(long, num_args = 1.., allow_hyphen_values = true)]
     command: Option<Vec<String>>,
     /// The search space of the command objective (TOML with [[parameter]] tables).
@@ -300,6 +302,7 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
         (None, Some(p)) => (p.spec(), PathBuf::from(".")),
         (None, None) => bail!("give --config FILE or --preset NAME"),
     };
+    check_trainer_objective(&spec)?;
     let plan = spec.check()?;
     let url = StorageUrl::from_arg_or_env(a.storage.as_deref())
         .unwrap_or_else(|| StorageUrl::Sqlite(dir.join(format!("{}.sqlite", plan.name))));
@@ -339,8 +342,8 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
     );
     if !a.no_report {
         let out = a.report.unwrap_or_else(|| path.with_file_name(format!("{}-report", plan.name)));
-        let options = egodrive_hpo::report::ReportOptions { top_k: 10, gp_ablation: true, base_dir: None };
-        let report = egodrive_hpo::report::Report::from_store(&store, &options)
+        let options = egodrive_study::report::ReportOptions { top_k: 10, gp_ablation: true };
+        let report = egodrive_study::report::Report::from_store(&store, &options)
             .with_context(|| format!("analysing {}", path.display()))?;
         let files = report.write(&out)?;
         println!("report: {} ({} files)", out.join("report.html").display(), files.len());
@@ -395,9 +398,8 @@ fn report(a: ReportArgs) -> Result<ExitCode> {
     let store = open_existing(&url, a.name.as_deref())?;
     // A PPO training config named in the study file is relative to the working directory, as
     // for the study's trials.
-    let options =
-        egodrive_hpo::report::ReportOptions { top_k: a.top_k, gp_ablation: !a.no_gp_ablation, base_dir: None };
-    let report = egodrive_hpo::report::Report::from_store(&*store, &options)
+    let options = egodrive_study::report::ReportOptions { top_k: a.top_k, gp_ablation: !a.no_gp_ablation };
+    let report = egodrive_study::report::Report::from_store(&*store, &options)
         .with_context(|| format!("analysing {}", a.study))?;
     let files = report.write(&a.out)?;
     println!(
@@ -415,7 +417,7 @@ fn optimizer_config(
     strategy: StrategyArg,
     samples: usize,
     file: Option<&Path>,
-) -> Result<egodrive_hpo::engine::OptimizerConfig> {
+) -> Result<egodrive_study::engine::OptimizerConfig> {
     let settings = match file {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -486,7 +488,7 @@ fn eval_synthetic(a: EvalSyntheticArgs) -> Result<ExitCode> {
     }
     std::thread::sleep(Duration::from_millis(a.delay_ms));
     let value = SyntheticObjective { function: a.function, noise_sd: a.noise_sd }.eval(&x, input.seed)?;
-    println!("{}", serde_json::to_string(&TrialOutput { value, curve: vec![value] })?);
+    println!("{}", serde_json::to_string(&TrialOutput { value, curve: vec![value], max_updates: None })?);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -536,7 +538,9 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
     };
     if a.trial {
         let curve = report.metrics.iter().map(|m| m.mean_return as f64).collect();
-        println!("{}", serde_json::to_string(&TrialOutput { value: report.best_return as f64, curve })?);
+        // The budget travels with the result, so the report can tell an early stop.
+        let max_updates = Some(cfg.ppo.max_updates as u64);
+        println!("{}", serde_json::to_string(&TrialOutput { value: report.best_return as f64, curve, max_updates })?);
     } else {
         println!(
             "best objective (mean return of the latest {} episodes) {:.2} at update {} ({} updates{}); files in {}",

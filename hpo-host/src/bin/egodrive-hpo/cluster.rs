@@ -1,14 +1,14 @@
 //! Studies across machines (issue #8): the `worker` subcommand, `study --storage postgres://…`
-//! and the claim benchmark. The logic is in `egodrive_hpo::worker` and `egodrive_hpo::storage`.
+//! and the claim benchmark. The logic is in `egodrive_study::worker` and `egodrive_study::storage`.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use egodrive_hpo::storage::postgres::PostgresStore;
-use egodrive_hpo::storage::{
+use egodrive_study::storage::postgres::PostgresStore;
+use egodrive_study::storage::{
     self, NewTrial, Phase, StorageUrl, StudyHeader, StudyStore, TrialOutcome, WorkerInfo, open_store,
 };
-use egodrive_hpo::study::StudyPlan;
-use egodrive_hpo::worker::{self, WorkerSettings};
+use egodrive_study::study::StudyPlan;
+use egodrive_study::worker::{self, WorkerSettings};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -135,7 +135,8 @@ pub fn worker(a: WorkerArgs) -> Result<ExitCode> {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
             let spec =
-                egodrive_hpo::study::StudySpec::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
+                egodrive_study::study::StudySpec::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
+            crate::presets::check_trainer_objective(&spec)?;
             let plan = spec.check()?;
             if plan.name != a.study {
                 bail!("--study {:?} but {} names study {:?}", a.study, path.display(), plan.name);
@@ -153,7 +154,7 @@ pub fn bench_claims(a: ClaimsArgs) -> Result<ExitCode> {
     let url =
         StorageUrl::from_arg_or_env(a.storage.as_deref()).context("give --storage URL or set EGODRIVE_STORAGE")?;
     let StorageUrl::Postgres(u) = &url else { bail!("bench claims needs a postgres:// URL") };
-    let space = egodrive_hpo::synthetic::SyntheticFunction::Branin.space().check()?;
+    let space = egodrive_study::synthetic::SyntheticFunction::Branin.space().check()?;
     let mut results = Vec::new();
     for &n in &a.workers {
         let name = format!("bench_claims_{}_{n}", std::process::id());
@@ -163,7 +164,7 @@ pub fn bench_claims(a: ClaimsArgs) -> Result<ExitCode> {
             config_toml: String::new(),
             space: space.clone(),
             seed: 0,
-            direction: egodrive_hpo::engine::Direction::Minimize,
+            direction: egodrive_study::engine::Direction::Minimize,
             created_at: 0.0,
         };
         let trials: Vec<NewTrial> = (0..a.trials)
@@ -191,8 +192,11 @@ pub fn bench_claims(a: ClaimsArgs) -> Result<ExitCode> {
                     barrier.wait();
                     let mut claimed = 0;
                     while let Some(t) = s.claim_next(&id, 60.0)? {
-                        let ok =
-                            s.finish_claimed(t.number, &id, &TrialOutcome::Complete { value: 1.0, curve: vec![] })?;
+                        let ok = s.finish_claimed(
+                            t.number,
+                            &id,
+                            &TrialOutcome::Complete { value: 1.0, curve: vec![], max_updates: None },
+                        )?;
                         assert!(ok, "fenced finish of a fresh claim failed");
                         claimed += 1;
                     }

@@ -5,6 +5,7 @@
 mod cli;
 mod cluster;
 mod policy;
+mod presets;
 
 use std::process::ExitCode;
 

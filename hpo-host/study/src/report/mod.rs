@@ -24,7 +24,6 @@ pub mod render;
 
 use crate::engine::Direction;
 use crate::gp::{GaussianProcess, GpConfig, GpSettings};
-use crate::objective::ObjectiveSpec;
 use crate::storage::{FitRecord, Phase, StoreError, StudyHeader, StudyStore, TrialRecord, TrialState};
 use crate::study::{StudySpec, derive_seed};
 use ablation::Ablation;
@@ -61,14 +60,11 @@ pub struct ReportOptions {
     pub top_k: usize,
     /// Refit the GP without each input for the ablation (default true; p + 1 GP fits).
     pub gp_ablation: bool,
-    /// Folder that relative paths of the study file (a PPO training config) are resolved against,
-    /// to find the trainer's maximum number of updates (default: the current directory).
-    pub base_dir: Option<PathBuf>,
 }
 
 impl Default for ReportOptions {
     fn default() -> Self {
-        ReportOptions { top_k: 10, gp_ablation: true, base_dir: None }
+        ReportOptions { top_k: 10, gp_ablation: true }
     }
 }
 
@@ -163,7 +159,8 @@ pub struct PhaseTime {
     pub efficiency: Option<f64>,
 }
 
-/// Which complete trials stopped before the trainer's maximum number of updates.
+/// Which complete trials stopped before their budget of updates (each trainer trial reports its
+/// budget with its result: `max_updates` in the trial protocol).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub enum StoppedEarly {
     /// Known from the learning-curve lengths.
@@ -172,7 +169,7 @@ pub enum StoppedEarly {
         stopped: usize,
         /// Complete trials.
         complete: usize,
-        /// The trainer's maximum.
+        /// The largest budget the trials reported.
         max_updates: usize,
     },
     /// Not known, and why.
@@ -316,22 +313,22 @@ fn gp_loo(x: &[Vec<f64>], y: &[f64], config: &GpConfig) -> Option<LooFit> {
     }
 }
 
-fn max_updates(spec: Option<&StudySpec>, base: &Path) -> Result<usize, String> {
-    let Some(spec) = spec else { return Err("the stored study file does not parse with this build".into()) };
-    match &spec.objective {
-        ObjectiveSpec::PpoTrainer { preset: Some(p), config: None, .. } => {
-            let preset: egodrive_ppo::Preset = p.parse().map_err(|e| format!("{e}"))?;
-            Ok(egodrive_ppo::TrainConfig::preset(preset).ppo.max_updates)
-        }
-        ObjectiveSpec::PpoTrainer { config: Some(c), .. } => {
-            let path = base.join(c);
-            let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            let cfg = egodrive_ppo::TrainConfig::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(cfg.ppo.max_updates)
-        }
-        ObjectiveSpec::PpoTrainer { .. } => Err("the PPO objective names no training config".into()),
-        ObjectiveSpec::Synthetic { .. } => Err("not applicable: a synthetic objective is one evaluation".into()),
-        ObjectiveSpec::Command { .. } => Err("unknown: a command objective does not declare its maximum".into()),
+fn stopped_early(done: &[&TrialRecord]) -> StoppedEarly {
+    let budgets: Vec<u64> = done.iter().filter_map(|t| t.max_updates).collect();
+    if done.is_empty() {
+        return StoppedEarly::Unknown("no complete trial".into());
+    }
+    if budgets.len() < done.len() {
+        return StoppedEarly::Unknown(format!(
+            "unknown: {} of {} complete trials reported no update budget (a trainer reports one)",
+            done.len() - budgets.len(),
+            done.len()
+        ));
+    }
+    StoppedEarly::Known {
+        stopped: done.iter().filter(|t| t.max_updates.is_some_and(|m| (t.curve.len() as u64) < m)).count(),
+        complete: done.len(),
+        max_updates: budgets.iter().copied().max().unwrap_or(0) as usize,
     }
 }
 
@@ -430,8 +427,8 @@ impl Report {
             [Phase::Initial, Phase::Ego].into_iter().map(|p| (p, convergence(&trials, p))).collect();
 
         // GP refits and the stored fits.
-        let gp_settings: GpSettings = spec.as_ref().map(|s| s.optimizer.gp).unwrap_or_default();
         let gp_seed = derive_seed(header.seed, STREAM_REPORT, 0);
+        let gp_settings: GpSettings = spec.as_ref().map(|s| s.optimizer.gp).unwrap_or_default();
         let gp_config = gp_settings.check().unwrap_or_default().with_seed(gp_seed);
         let x_all: Vec<Vec<f64>> = done.iter().map(|t| t.unit.clone()).collect();
         let y_all: Vec<f64> = done.iter().map(|t| complete_value(t).unwrap_or(0.0)).collect();
@@ -471,15 +468,7 @@ impl Report {
         let mut batches: Vec<(u64, f64)> =
             trials.iter().filter_map(|t| Some((t.ask_batch?, t.propose_seconds.unwrap_or(0.0)))).collect();
         batches.dedup_by_key(|b| b.0);
-        let base = options.base_dir.clone().unwrap_or_else(|| PathBuf::from("."));
-        let stopped_early = match max_updates(spec.as_ref(), &base) {
-            Ok(max) => StoppedEarly::Known {
-                stopped: done.iter().filter(|t| t.curve.len() < max).count(),
-                complete: done.len(),
-                max_updates: max,
-            },
-            Err(why) => StoppedEarly::Unknown(why),
-        };
+        let stopped_early = stopped_early(&done);
         let time = TimeAnalysis {
             phases: vec![initial_t, ego_t, all_t],
             propose_s: batches.iter().map(|b| b.1).sum(),

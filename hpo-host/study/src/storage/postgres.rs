@@ -122,6 +122,7 @@ fn raw(r: &Row) -> Result<RawTrial, postgres::Error> {
         ask_batch: r.try_get(13)?,
         propose_seconds: r.try_get(14)?,
         worker: r.try_get(15)?,
+        max_updates: r.try_get(16)?,
     })
 }
 
@@ -274,9 +275,10 @@ impl StudyStore for PostgresStore {
     fn finish_trial(&mut self, number: u64, outcome: &TrialOutcome, at: f64) -> Result<(), StoreError> {
         let mut c = self.client.borrow_mut();
         let n = match outcome {
-            TrialOutcome::Complete { value, curve } => c.execute(
-                "UPDATE trials SET state = 'complete', value = $2, curve_json = $3, error = NULL, finished_at = $4 WHERE number = $1",
-                &[&(number as i64), value, &json("curve_json", curve)?, &at],
+            TrialOutcome::Complete { value, curve, max_updates } => c.execute(
+                "UPDATE trials SET state = 'complete', value = $2, curve_json = $3, error = NULL, finished_at = $4,
+                     max_updates = $5 WHERE number = $1",
+                &[&(number as i64), value, &json("curve_json", curve)?, &at, &max_updates.map(|m| m as i64)],
             )?,
             TrialOutcome::Failed { error } => c.execute(
                 "UPDATE trials SET state = 'failed', value = NULL, error = $2, finished_at = $3 WHERE number = $1",
@@ -393,12 +395,12 @@ impl StudyStore for PostgresStore {
     fn finish_claimed(&mut self, number: u64, worker_id: &str, outcome: &TrialOutcome) -> Result<bool, StoreError> {
         let mut c = self.client.borrow_mut();
         let n = match outcome {
-            TrialOutcome::Complete { value, curve } => c.execute(
+            TrialOutcome::Complete { value, curve, max_updates } => c.execute(
                 &format!(
                     "UPDATE trials SET state = 'complete', value = $3, curve_json = $4, error = NULL, finished_at = {NOW},
-                         lease_until = NULL WHERE number = $1 AND worker_id = $2 AND state = 'running'"
+                         lease_until = NULL, max_updates = $5 WHERE number = $1 AND worker_id = $2 AND state = 'running'"
                 ),
-                &[&(number as i64), &worker_id, value, &json("curve_json", curve)?],
+                &[&(number as i64), &worker_id, value, &json("curve_json", curve)?, &max_updates.map(|m| m as i64)],
             )?,
             TrialOutcome::Failed { error } => c.execute(
                 &format!(
@@ -512,7 +514,7 @@ mod tests {
         // A study's tables live in its own schema; migrations ran once per schema.
         let s = store(&pg, "round-trip");
         assert_eq!(s.schema(), "egodrive_round-trip");
-        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2]);
+        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3]);
         assert_eq!(store(&pg, "requeue").trials().expect("reads").len(), 2);
     }
 

@@ -4,10 +4,10 @@
 //! and, with `running = true`, two trials running and two queued (a study still in progress).
 #![allow(dead_code)]
 
-use egodrive_hpo::engine::{Direction, FitSummary};
-use egodrive_hpo::gp::GpHyperparameters;
-use egodrive_hpo::storage::{FitRecord, NewTrial, Phase, SqliteStore, StudyHeader, StudyStore, TrialOutcome};
-use egodrive_hpo::study::StudySpec;
+use egodrive_study::engine::{Direction, FitSummary};
+use egodrive_study::gp::GpHyperparameters;
+use egodrive_study::storage::{FitRecord, NewTrial, Phase, SqliteStore, StudyHeader, StudyStore, TrialOutcome};
+use egodrive_study::study::StudySpec;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -90,7 +90,9 @@ fn finish(store: &mut SqliteStore, number: u64, unit: &[f64], rng: &mut ChaCha8R
     // A learning curve rising to the value over 8 updates; every fifth trial stops after 5.
     let len = if number.is_multiple_of(5) { 5 } else { 8 };
     let curve: Vec<f64> = (1..=len).map(|k| value * (1.0 - (-(k as f64) / 2.0).exp())).collect();
-    store.finish_trial(number, &TrialOutcome::Complete { value, curve }, *clock + secs).expect("finishes");
+    store
+        .finish_trial(number, &TrialOutcome::Complete { value, curve, max_updates: None }, *clock + secs)
+        .expect("finishes");
     *clock += secs / 2.0;
 }
 
