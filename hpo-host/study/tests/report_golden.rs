@@ -120,3 +120,51 @@ fn the_report_is_deterministic_and_writes_every_file() {
     let expected: usize = r.trials.iter().map(|t| t.curve.len()).sum();
     assert_eq!(curves.lines().count(), expected + 1);
 }
+
+/// A stored study file that no longer parses, or whose GP settings are refused, is an error
+/// naming why: the report does not refit with other settings than the study used.
+#[test]
+fn a_stored_study_file_the_report_cannot_use_is_refused() {
+    use egodrive_study::report::ReportError;
+    for (bad, what) in [("name = \"golden\"\ndirection = \"sideways\"\n", "does not parse"), ("", "gp")] {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let db = dir.path().join("golden.sqlite");
+        common::write_study(&db, false);
+        let conn = rusqlite::Connection::open(&db).expect("opens");
+        let stored: String = conn.query_row("SELECT config_toml FROM study", [], |r| r.get(0)).expect("reads");
+        let text = if bad.is_empty() {
+            // The stored file with a nugget range the GP refuses (lower bound above the upper).
+            let line = stored.lines().find(|l| l.starts_with("nugget_bounds")).expect("stored GP settings");
+            stored.replace(line, "nugget_bounds = [1.0, 1e-6]")
+        } else {
+            bad.to_owned()
+        };
+        conn.execute("UPDATE study SET config_toml = ?1", [&text]).expect("writes");
+        drop(conn);
+        let store = SqliteStore::open(&db).expect("opens");
+        let err = Report::from_store(&store, &ReportOptions::default()).expect_err(what);
+        match what {
+            "does not parse" => assert!(matches!(err, ReportError::Spec(_)), "{err:?}"),
+            _ => assert!(matches!(err, ReportError::GpSettings(_)), "{err:?}"),
+        }
+    }
+}
+
+/// Trials that report their update budget (as the PPO trainer does) give the share stopped
+/// early: a curve shorter than its budget.
+#[test]
+fn trials_that_report_their_budget_give_the_share_stopped_early() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("golden.sqlite");
+    common::write_study(&db, false);
+    let conn = rusqlite::Connection::open(&db).expect("opens");
+    // Every complete trial ran under a budget of 8 updates; those with a curve of 8 or more used it.
+    conn.execute("UPDATE trials SET max_updates = 8 WHERE state = 'complete'", []).expect("writes");
+    drop(conn);
+    let store = SqliteStore::open(&db).expect("opens");
+    let r = Report::from_store(&store, &ReportOptions::default()).expect("analyses");
+    let done: Vec<_> = r.trials.iter().filter(|t| t.state == TrialState::Complete).collect();
+    let short = done.iter().filter(|t| t.curve.len() < 8).count();
+    assert_eq!(r.time.stopped_early, StoppedEarly::Known { stopped: short, complete: done.len(), max_updates: 8 });
+    assert!(egodrive_study::report::render::markdown(&r).contains("trainer's 8 updates"));
+}

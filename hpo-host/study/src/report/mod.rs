@@ -23,7 +23,7 @@ pub mod plots;
 pub mod render;
 
 use crate::engine::Direction;
-use crate::gp::{GaussianProcess, GpConfig, GpSettings};
+use crate::gp::{GaussianProcess, GpConfig};
 use crate::storage::{FitRecord, Phase, StoreError, StudyHeader, StudyStore, TrialRecord, TrialState};
 use crate::study::{StudySpec, derive_seed};
 use ablation::Ablation;
@@ -40,6 +40,13 @@ pub enum ReportError {
     /// The storage holds no study.
     #[error("the storage holds no study")]
     NoStudy,
+    /// The study file stored with the study does not parse with this build: the report would
+    /// otherwise refit with settings other than the study's.
+    #[error("the study file stored with the study does not parse with this build")]
+    Spec(#[source] crate::study::StudySpecError),
+    /// The stored study's GP settings are refused by this build.
+    #[error("the stored study's GP settings are refused")]
+    GpSettings(#[source] crate::gp::GpSettingsError),
     /// A plot could not be drawn.
     #[error(transparent)]
     Plot(#[from] PlotError),
@@ -222,8 +229,8 @@ impl Plots {
 pub struct Report {
     /// The study header.
     pub header: StudyHeader,
-    /// The study file as stored, parsed (`None` if it no longer parses with this build).
-    pub spec: Option<StudySpec>,
+    /// The study file as stored, parsed.
+    pub spec: StudySpec,
     /// Every trial, in number order.
     pub trials: Vec<TrialRecord>,
     /// Trials by state.
@@ -372,7 +379,7 @@ impl Report {
         fits: &[FitRecord],
         options: &ReportOptions,
     ) -> Result<Report, ReportError> {
-        let spec = StudySpec::from_toml(&header.config_toml).ok();
+        let spec = StudySpec::from_toml(&header.config_toml).map_err(ReportError::Spec)?;
         let space = &header.space;
         let names: Vec<String> = space.parameters().iter().map(|p| p.name.clone()).collect();
         let dir = header.direction;
@@ -428,8 +435,7 @@ impl Report {
 
         // GP refits and the stored fits.
         let gp_seed = derive_seed(header.seed, STREAM_REPORT, 0);
-        let gp_settings: GpSettings = spec.as_ref().map(|s| s.optimizer.gp).unwrap_or_default();
-        let gp_config = gp_settings.check().unwrap_or_default().with_seed(gp_seed);
+        let gp_config = spec.optimizer.gp.check().map_err(ReportError::GpSettings)?.with_seed(gp_seed);
         let x_all: Vec<Vec<f64>> = done.iter().map(|t| t.unit.clone()).collect();
         let y_all: Vec<f64> = done.iter().map(|t| complete_value(t).unwrap_or(0.0)).collect();
         let initial: Vec<&&TrialRecord> = done.iter().filter(|t| t.phase == Phase::Initial).collect();
@@ -452,10 +458,7 @@ impl Report {
             .map_err(|e| e.to_string());
 
         // Time.
-        let (iw, w) = match &spec {
-            Some(s) => (Some(s.initial_workers.unwrap_or(s.workers)), Some(s.workers)),
-            None => (None, None),
-        };
+        let (iw, w) = (Some(spec.initial_workers.unwrap_or(spec.workers)), Some(spec.workers));
         let initial_t = phase_time(&trials, Some(Phase::Initial), iw);
         let ego_t = phase_time(&trials, Some(Phase::Ego), w);
         let mut all_t = phase_time(&trials, None, None);

@@ -207,7 +207,7 @@ fn sections(r: &Report) -> Vec<Section> {
     // Summary.
     let mut s = Section::new("summary", "Study");
     let mut t = Table::new(&["", ""]);
-    let total = r.spec.as_ref().map(|s| s.budget.total.to_string()).unwrap_or_else(|| "?".into());
+    let total = r.spec.budget.total.to_string();
     for (k, v) in [
         ("study", h.name.clone()),
         ("direction", dir.to_string()),
