@@ -16,6 +16,17 @@ step "format and lints"
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
 
+step "module graphs: no import circle inside a crate"
+python3 scripts/module-graph.py
+
+step "the study engine builds without the deep-learning stack"
+# egodrive-study (LHS, GP, EI, storage, report) must not pull in burn or the trainer.
+if cargo tree -p egodrive-study -e normal,build --prefix none | grep -E '^(burn|egodrive-ppo|egodrive-sim|clap) '; then
+  echo "egodrive-study depends on the crates above: keep it free of burn and the trainer" >&2
+  exit 1
+fi
+echo "egodrive-study: no burn, no egodrive-ppo"
+
 step "tests (debug: the workspace at opt-level 0)"
 # The HIL tests (issue #7) spawn these binaries: build them first (a nested cargo inside a
 # test would wait for the build lock).

@@ -10,7 +10,7 @@ use egodrive_runtime::LoadError;
 pub enum NoiseSource {
     /// No noise: the policy's mean (deployment, HIL).
     Deterministic,
-    /// The trainer's draws, one [`NoiseV1`] per agent and step (training).
+    /// The trainer's draws, one [`NoiseV1`](egodrive_ipc::NoiseV1) per agent and step (training).
     Trainer,
 }
 
