@@ -8,6 +8,16 @@
 //! `async` mode one per free slot with the running trials as pending points — until the budget
 //! is spent. A failed or NaN trial is recorded and the study goes on. Killing the runner loses
 //! only the trials that were running: `run` requeues them and never repeats a finished one.
+//!
+//! Reproducibility: results are told to the optimiser in trial-number order — a finished trial
+//! waits until every lower-numbered trial has finished — which is also the order a resumed study
+//! replays them in. In `batch` mode every ask happens with all slots free, so on exactly the
+//! trials before it: a study's trials (points and values, given a deterministic objective) are
+//! the same for a given seed whatever `workers` is and whether or not it was killed and resumed,
+//! as long as `q` is fixed (it defaults to `workers`, so set it to compare runs with different
+//! `workers`). In `async` mode only the initial design and the trial seeds are reproducible: a
+//! free slot asks at once, and which trials have finished by then (and which are pending) depends
+//! on the order the children happen to finish in.
 
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{
@@ -417,14 +427,10 @@ pub fn run<S: StudyStore>(
     let child: CommandObjective = plan.objective.child_command(exe);
     let mut optimizer = Optimizer::new(plan.space.clone(), plan.optimizer, plan.direction);
     let mut trials: BTreeMap<u64, TrialRecord> = store.trials()?.into_iter().map(|t| (t.number, t)).collect();
-    for t in trials.values() {
-        match (t.state, t.value) {
-            (TrialState::Complete, Some(v)) => optimizer.tell(t.unit.clone(), v),
-            (TrialState::Failed, _) | (TrialState::Complete, None) => optimizer.tell_failed(t.unit.clone()),
-            _ => Ok(()),
-        }
-        .map_err(|source| StudyError::Replay { number: t.number, source })?;
-    }
+    // The replay and the live run tell through the same gate, so a resumed study holds the
+    // same observations in the same order as an uninterrupted one.
+    let mut next_tell = 1;
+    tell_in_order(&mut optimizer, &trials, &mut next_tell)?;
     let mut next_batch = store.fits()?.last().map(|f| f.ask_batch + 1).unwrap_or(1);
     let mut running: BTreeMap<u64, RunningTrial> = BTreeMap::new();
     let snapshot = |trials: &BTreeMap<u64, TrialRecord>, running: usize, optimizer: &Optimizer| {
@@ -461,20 +467,18 @@ pub fn run<S: StudyStore>(
                         t.value = Some(*value);
                         t.curve = curve.clone();
                         t.max_updates = *max_updates;
-                        optimizer.tell(t.unit.clone(), *value)
                     }
                     TrialOutcome::Failed { error } => {
                         log::warn!("trial {number} failed: {error}");
                         t.state = TrialState::Failed;
                         t.error = Some(error.clone());
-                        optimizer.tell_failed(t.unit.clone())
                     }
                 }
-                .map_err(|source| StudyError::Replay { number, source })?;
                 t.finished_at = Some(at);
             }
             changed = true;
         }
+        tell_in_order(&mut optimizer, &trials, &mut next_tell)?;
         let initial_open = trials.values().any(|t| t.phase == Phase::Initial && !t.state.is_finished());
         let slots = if initial_open { plan.initial_workers } else { plan.workers };
         let free = slots.saturating_sub(running.len());
@@ -543,11 +547,11 @@ pub fn run<S: StudyStore>(
                     log::warn!("trial {number} could not start: {e}");
                     t.state = TrialState::Failed;
                     t.error = Some(e.to_string());
-                    optimizer.tell_failed(t.unit.clone()).map_err(|source| StudyError::Replay { number, source })?;
                 }
             }
             changed = true;
         }
+        tell_in_order(&mut optimizer, &trials, &mut next_tell)?;
         let snap = snapshot(&trials, running.len(), &optimizer);
         if changed {
             progress(&snap);
@@ -572,6 +576,29 @@ pub fn run<S: StudyStore>(
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+}
+
+/// Tells the optimiser the finished trials from `next` on, in trial-number order, stopping at
+/// the first trial still queued or running. Finished results wait for every lower-numbered
+/// trial, so the GP's data (and its order, which the fit's floating-point sums see) depends on
+/// the trial numbers alone, not on which child happened to finish first.
+fn tell_in_order(
+    optimizer: &mut Optimizer,
+    trials: &BTreeMap<u64, TrialRecord>,
+    next: &mut u64,
+) -> Result<(), StudyError> {
+    for t in trials.range(*next..).map(|(_, t)| t) {
+        if t.number != *next || !t.state.is_finished() {
+            break;
+        }
+        match (t.state, t.value) {
+            (TrialState::Complete, Some(v)) => optimizer.tell(t.unit.clone(), v),
+            _ => optimizer.tell_failed(t.unit.clone()),
+        }
+        .map_err(|source| StudyError::Replay { number: t.number, source })?;
+        *next += 1;
+    }
+    Ok(())
 }
 
 fn log_fit(fit: &FitSummary, batch: u64) {

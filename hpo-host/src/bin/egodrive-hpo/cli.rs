@@ -30,6 +30,14 @@ enum Cmd {
     #[command(subcommand)]
     Bench(BenchCmd),
     /// Run (or resume) a study: initial design, then EGO, trials in child processes.
+    ///
+    /// `q` (the EGO batch size) defaults to `workers`. With `schedule = "batch"` a study is
+    /// reproducible by its seed: the same trials (points, and values of a deterministic
+    /// objective) for any `workers` at a fixed `q`, and after a kill and resume, because results
+    /// are told to the optimiser in trial-number order and every ask waits for all slots to be
+    /// free. With `schedule = "async"` only the initial design and trial seeds are: a free slot
+    /// asks at once, on whichever trials happen to have finished by then.
+    #[command(verbatim_doc_comment)]
     Study(StudyArgs),
     /// Join a study in a shared store (PostgreSQL) as one of many workers, on any machine.
     Worker(crate::cluster::WorkerArgs),
