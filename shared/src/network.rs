@@ -19,7 +19,12 @@ pub enum Activation {
 }
 
 /// The sizes of one policy network of the egodrive topology.
+///
+/// Unknown keys are refused: a training config's `[network]` table with a misspelt key is an
+/// error, not a default. (The weight file's postcard header is positional, so this changes
+/// nothing there.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct NetworkShape {
     /// Input downsampling factor (1 = 84×84, 2 = 42×42), nearest-neighbour.
     pub downsample: u8,
