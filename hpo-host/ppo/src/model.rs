@@ -74,6 +74,17 @@ pub struct ActorCriticOutput {
     pub value: Tensor<1>,
 }
 
+/// The values of a tensor this crate made as f32 (every one is). A tensor of another dtype
+/// here is a bug in this crate, and stops the run with its dtype named, rather than
+/// continuing on an empty vector.
+fn f32_values(data: TensorData) -> Vec<f32> {
+    let dtype = data.dtype();
+    match data.try_into_vec::<f32>() {
+        Ok(v) => v,
+        Err(e) => panic!("a tensor of the model holds {dtype:?}, not f32: {e:?}"),
+    }
+}
+
 /// Initialises every parameter now: burn defers a parameter's random draw to its first use,
 /// which would put the draws outside [`seeded_draw`]'s lock, in whatever order the threads
 /// first used their networks (seen: two trainings of one seed on parallel threads ended with
@@ -175,7 +186,7 @@ impl ActorCritic {
             let rows = relu(crate::first_conv::first_conv(images, self.conv1.weight.val(), bias));
             return (rows, crate::first_conv::row_pitch(side));
         }
-        let pixels = images.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let pixels = f32_values(images.into_data());
         let patch = IMAGE_CHANNELS * CONV1_KERNEL * CONV1_KERNEL;
         let cols =
             Tensor::<2>::from_data(TensorData::new(image_patches(&pixels, b, side), [b * out * out, patch]), &device);
@@ -251,7 +262,7 @@ impl ActorCritic {
         }
         let Some(bias) = self.mean.bias.take() else { return self };
         let device = bias.val().device();
-        let mut b = bias.val().into_data().try_to_vec::<f32>().unwrap_or_default();
+        let mut b = f32_values(bias.val().into_data());
         for (plan, side) in [(1usize, 1.0f32), (2, -1.0)] {
             for (knot, y) in LANE_CHANGE.iter().enumerate() {
                 // Outputs alternate lateral offset and speed, knot by knot.
@@ -328,7 +339,7 @@ impl ActorCritic {
         meta: &egodrive_shared::weights::PolicyMetadata,
     ) -> Result<Vec<u8>, egodrive_shared::weights::EncodeError> {
         fn data<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-            t.into_data().try_to_vec::<f32>().unwrap_or_default()
+            f32_values(t.into_data())
         }
         let conv = |p: &Param<Tensor<4>>| data(p.val().permute([2, 3, 1, 0]));
         let bias = |b: &Option<Param<Tensor<1>>>| b.as_ref().map(|p| data(p.val())).unwrap_or_default();
@@ -481,4 +492,20 @@ fn patches(rows: Tensor<2>, grid: PatchGrid) -> (Tensor<2>, usize) {
     let len = index.len();
     let index = Tensor::<1, Int>::from_data(TensorData::new(index, [len]), &rows.device());
     (rows.select(0, index).reshape([grid.batch * out * out, k * k * c]), out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn f32_values_are_read_as_they_are() {
+        assert_eq!(f32_values(TensorData::new(vec![1.5f32, -2.0], [2])), vec![1.5, -2.0]);
+    }
+
+    #[test]
+    #[should_panic(expected = "not f32")]
+    fn a_tensor_that_is_not_f32_stops_the_run_by_its_dtype() {
+        f32_values(TensorData::new(vec![1.0f64, 2.0], [2]));
+    }
 }
