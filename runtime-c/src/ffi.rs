@@ -16,7 +16,7 @@ use egodrive_shared::{Command, MESSAGE_VERSION, Observation};
 
 use crate::config::EgodriveRuntimeConfig;
 use crate::layout::{EGODRIVE_ABI_VERSION, EGODRIVE_PAYLOAD_LAYOUT_FINGERPRINT};
-use crate::memory::{Body, Slot, TAG_FAILED, TAG_READY, memory_align, memory_size};
+use crate::memory::{Slot, TAG_FAILED, TAG_READY, memory_align, memory_size};
 use crate::status::{EgodriveOutcome, EgodriveStatus};
 
 /// `p` as a reference-able pointer to `T`: non-null and aligned.
@@ -156,16 +156,20 @@ pub unsafe extern "C" fn egodrive_runtime_init(
     // contract). `'static` stands for "as long as the caller keeps the bytes", the header's
     // contract; the runtime borrows them only through the slot the caller owns.
     let bytes: &'static [u8] = unsafe { core::slice::from_raw_parts(weights, weights_len) };
-    let (tag, body, status) = match Runtime::new(bytes, config) {
-        Ok(rt) => (TAG_READY, Body::Ready(rt), EgodriveStatus::Ok),
-        Err(e) => (TAG_FAILED, Body::Failed(e), e.into()),
+    // The result is written straight into the block, and the tag read back from it: the
+    // runtime (about 100 KB) is not built on the stack and then moved.
+    // SAFETY: as for the tag above (a place expression: nothing is read).
+    let body = unsafe { ptr::addr_of_mut!((*slot).body) };
+    // SAFETY: as for the tag above.
+    unsafe { body.write(Runtime::new(bytes, config)) };
+    // SAFETY: the body was just written by this function.
+    let (tag, status) = match unsafe { &*body } {
+        Ok(_) => (TAG_READY, EgodriveStatus::Ok),
+        Err(e) => (TAG_FAILED, EgodriveStatus::from(*e)),
     };
-    // SAFETY: as for the tag above; writing the body first and the tag last means that no
-    // block is ever tagged with a body not yet written.
-    unsafe {
-        ptr::addr_of_mut!((*slot).body).write(body);
-        ptr::addr_of_mut!((*slot).tag).write_volatile(tag);
-    }
+    // SAFETY: as for the tag above; the tag goes last, so no block is ever tagged with a
+    // body not yet written.
+    unsafe { ptr::addr_of_mut!((*slot).tag).write_volatile(tag) };
     status
 }
 
@@ -218,8 +222,8 @@ pub unsafe extern "C" fn egodrive_runtime_step(
     // (every bit pattern valid), read in place.
     let (runtime, obs) = unsafe {
         match &mut *ptr::addr_of_mut!((*slot).body) {
-            Body::Ready(rt) => (rt, &*obs),
-            Body::Failed(_) => return EgodriveStatus::NotInitialized,
+            Ok(rt) => (rt, &*obs),
+            Err(_) => return EgodriveStatus::NotInitialized,
         }
     };
     // The command is built here and copied out whole, so the caller's buffer may hold
@@ -252,8 +256,8 @@ pub unsafe extern "C" fn egodrive_runtime_policy_id(memory: *const c_void, polic
             return EgodriveStatus::NotInitialized;
         }
         match &*ptr::addr_of!((*slot).body) {
-            Body::Ready(rt) => out.write(rt.policy_id()),
-            Body::Failed(_) => return EgodriveStatus::NotInitialized,
+            Ok(rt) => out.write(rt.policy_id()),
+            Err(_) => return EgodriveStatus::NotInitialized,
         }
     }
     EgodriveStatus::Ok
@@ -282,8 +286,8 @@ pub unsafe extern "C" fn egodrive_runtime_error_message(memory: *const c_void, b
         match tag(slot) {
             TAG_READY => w.push("ready"),
             TAG_FAILED => match &*ptr::addr_of!((*slot).body) {
-                Body::Failed(e) => w.load_error(e),
-                Body::Ready(_) => w.push("ready"),
+                Err(e) => w.load_error(e),
+                Ok(_) => w.push("ready"),
             },
             _ => w.push("not initialized"),
         }

@@ -29,16 +29,11 @@ pub(crate) struct Slot {
     pub(crate) body: Body,
 }
 
-/// The slot's content.
-// No heap to box into: the caller's block is sized for the larger variant anyway.
-#[allow(clippy::large_enum_variant)]
-pub(crate) enum Body {
-    /// A runtime borrowing weights the caller keeps alive (hence `'static` here: the
-    /// header's contract, not the compiler's).
-    Ready(Runtime<'static>),
-    /// Why `init` failed.
-    Failed(LoadError),
-}
+/// The slot's content: the runtime, borrowing weights the caller keeps alive (hence
+/// `'static` here: the header's contract, not the compiler's), or why `init` failed. The
+/// result of `Runtime::new` itself, so that it is built in the caller's block rather than on
+/// the stack and moved (measured: the stack peak of init, README).
+pub(crate) type Body = Result<Runtime<'static>, LoadError>;
 
 const _: () = assert!(size_of::<Slot>() <= EGODRIVE_RUNTIME_MEMORY_SIZE);
 const _: () = assert!(align_of::<Slot>() <= EGODRIVE_RUNTIME_MEMORY_ALIGN);
