@@ -49,8 +49,8 @@ pub enum ObjectiveSpec {
         /// Arguments.
         #[serde(default)]
         args: Vec<String>,
-        /// Extra environment variables.
-        #[serde(default)]
+        /// Extra environment variables; numbers and booleans are written as strings.
+        #[serde(default, deserialize_with = "env_values")]
         env: BTreeMap<String, String>,
         /// Kill and fail a trial after this many seconds (default: no limit).
         #[serde(default)]
@@ -70,6 +70,38 @@ pub enum ObjectiveSpec {
         #[serde(default)]
         timeout_s: Option<f64>,
     },
+}
+
+/// Reads `[objective].env`: strings as they are, numbers and booleans as their TOML text (a
+/// user writes `OMP_NUM_THREADS = 1`); anything else is an error naming the variable.
+fn env_values<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, String>, D::Error> {
+    struct Env;
+    impl<'de> serde::de::Visitor<'de> for Env {
+        type Value = BTreeMap<String, String>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a table of environment variables")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(key) = map.next_key::<String>()? {
+                let value = match map.next_value::<toml::Value>()? {
+                    toml::Value::String(s) => s,
+                    toml::Value::Integer(i) => i.to_string(),
+                    toml::Value::Float(x) => x.to_string(),
+                    toml::Value::Boolean(b) => b.to_string(),
+                    other => {
+                        return Err(serde::de::Error::custom(format!(
+                            "env.{key}: expected a string, number or boolean, got a {}",
+                            other.type_str()
+                        )));
+                    }
+                };
+                out.insert(key, value);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_map(Env)
 }
 
 /// Why an objective spec was rejected.

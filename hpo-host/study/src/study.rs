@@ -24,7 +24,9 @@ use crate::engine::{
     AskError, Direction, FitSummary, Optimizer, OptimizerConfig, OptimizerSettings, OptimizerSettingsError, Proposal,
     TellError,
 };
-use crate::objective::{CommandObjective, Objective, ObjectiveError, ObjectiveSpec, RunningTrial, TrialInput};
+use crate::objective::{
+    CommandObjective, Objective, ObjectiveError, ObjectiveSpec, RunError, RunningTrial, TrialInput,
+};
 use crate::space::{ParameterKind, SearchSpace, SearchSpaceSpec, SpaceError};
 use crate::storage::{
     FitRecord, NewTrial, Phase, StoreError, StudyHeader, StudyStore, TrialOutcome, TrialRecord, TrialState,
@@ -242,8 +244,17 @@ pub enum StudyError {
         path: PathBuf,
         /// Stored name.
         found: String,
-        /// What differs (space, seed, direction).
+        /// What differs (space, seed, direction, objective).
         what: &'static str,
+    },
+    /// The trial program could not be started at all (missing, not executable): every trial
+    /// would fail the same way, so the study stops at the first.
+    #[error("trial {number} could not start")]
+    Start {
+        /// Trial.
+        number: u64,
+        /// Cause.
+        source: RunError,
     },
     /// The engine could not propose (e.g. every initial trial failed).
     #[error("proposing EGO trials failed")]
@@ -339,7 +350,7 @@ pub fn trial_input(space: &SearchSpace, t: &TrialRecord) -> TrialInput {
 }
 
 /// Opens or creates the study in `store`. A new study gets its initial design; an existing one
-/// must hold the same space, seed and direction, and its running trials are requeued.
+/// must hold the same space, seed, direction and objective, and its running trials are requeued.
 pub fn prepare<S: StudyStore>(store: &mut S, plan: &StudyPlan, path: &Path) -> Result<(), StudyError> {
     if create_or_check(store, plan, path)? {
         let n = store.requeue_running()?;
@@ -351,7 +362,7 @@ pub fn prepare<S: StudyStore>(store: &mut S, plan: &StudyPlan, path: &Path) -> R
 }
 
 /// Creates the study with its initial design, or checks that the stored one has the same space,
-/// seed and direction; `true` when it existed. Unlike [`prepare`] it leaves running trials
+/// seed, direction and `[objective]` table; `true` when it existed. Unlike [`prepare`] it leaves running trials
 /// alone (other workers may hold them). `path` names the store in errors.
 pub fn create_or_check<S: StudyStore + ?Sized>(
     store: &mut S,
@@ -366,6 +377,10 @@ pub fn create_or_check<S: StudyStore + ?Sized>(
                 Some("seed")
             } else if h.direction != plan.direction {
                 Some("direction")
+            } else if stored_objective(&h.config_toml).is_some_and(|o| Some(o) != stored_objective(&plan.source)) {
+                // Another program or config under the same name would mix two objectives'
+                // values in one GP.
+                Some("objective")
             } else {
                 None
             };
@@ -389,6 +404,11 @@ pub fn create_or_check<S: StudyStore + ?Sized>(
             Ok(false)
         }
     }
+}
+
+/// The `[objective]` table of a stored study file, as TOML (`None` if the text does not parse).
+fn stored_objective(config_toml: &str) -> Option<toml::Value> {
+    config_toml.parse::<toml::Table>().ok()?.get("objective").cloned()
 }
 
 /// The study's initial design: the maximin Latin hypercube of its seed, snapped, with each
@@ -541,6 +561,8 @@ pub fn run<S: StudyStore>(
                 Ok(r) => {
                     running.insert(number, r);
                 }
+                // The trial stays running in the store; the next run requeues it.
+                Err(source @ RunError::Spawn { .. }) => return Err(StudyError::Start { number, source }),
                 Err(e) => {
                     let outcome = TrialOutcome::Failed { error: e.to_string() };
                     store.finish_trial(number, &outcome, now())?;

@@ -114,9 +114,13 @@ struct StudyArgs {
     /// The study's SQLite file (default: <name>.sqlite next to the study file, or in the current
     /// directory), or a shared store `postgres://user@host/db` (password from PGPASSWORD or the
     /// URL): then this process creates or attaches to the study and runs as one of its workers.
-    /// Default: $EGODRIVE_STORAGE if set.
+    /// Default: $EGODRIVE_STORAGE if set. Overrides nothing in the study file (which names no
+    /// storage); with --seed N and no --storage the default file is <name>-seed<N>.sqlite.
     #[arg(long)]
     storage: Option<String>,
+    /// Run the study with this seed instead of the file's `seed` (one file, many seeds).
+    #[arg(long)]
+    seed: Option<u64>,
     /// With a shared store: create (or check) the study and exit; workers run it.
     #[arg(long)]
     create_only: bool,
@@ -310,10 +314,19 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
         (None, Some(p)) => (p.spec(), PathBuf::from(".")),
         (None, None) => bail!("give --config FILE or --preset NAME"),
     };
+    let mut spec = spec;
+    if let Some(seed) = a.seed {
+        spec.seed = seed;
+    }
     check_trainer_objective(&spec)?;
     let plan = spec.check()?;
-    let url = StorageUrl::from_arg_or_env(a.storage.as_deref())
-        .unwrap_or_else(|| StorageUrl::Sqlite(dir.join(format!("{}.sqlite", plan.name))));
+    // Each --seed gets its own default file: one study file holds one seed.
+    let default_file = match a.seed {
+        Some(seed) => format!("{}-seed{seed}.sqlite", plan.name),
+        None => format!("{}.sqlite", plan.name),
+    };
+    let url =
+        StorageUrl::from_arg_or_env(a.storage.as_deref()).unwrap_or_else(|| StorageUrl::Sqlite(dir.join(default_file)));
     let path = match url {
         StorageUrl::Sqlite(path) => path,
         shared @ StorageUrl::Postgres(_) => {
