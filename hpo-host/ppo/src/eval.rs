@@ -98,14 +98,45 @@ pub fn evaluate_policy(weights: &[u8], cfg: &TrainConfig, seeds: &[u64]) -> Resu
 }
 
 /// The scripted baseline driver (and, for scale, the random driver) under `cfg`'s simulator
-/// on `seeds`: the yardsticks a learned policy is judged against.
+/// on `seeds`: the yardsticks a learned policy is judged against ([`evaluate_driver`] has
+/// the standing car and the random driver through the cage too).
 pub fn evaluate_reference(cfg: &TrainConfig, seeds: &[u64], random: bool) -> Result<PolicyEvaluation, TrainError> {
+    evaluate_driver(cfg, seeds, if random { Reference::Random } else { Reference::Baseline })
+}
+
+/// Which reference driver [`evaluate_driver`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reference {
+    /// The scripted baseline (privileged ground truth; bypasses the cage).
+    Baseline,
+    /// A car that brakes at the start and never moves again, through the policy's cage.
+    Standing,
+    /// Uniform random actions through the policy's cage (as a policy's actions are executed).
+    CagedRandom,
+    /// Uniform random actions expanded without the cage (the older, harsher scale).
+    Random,
+}
+
+/// `reference` under `cfg`'s simulator and safety limits on `seeds`.
+pub fn evaluate_driver(cfg: &TrainConfig, seeds: &[u64], reference: Reference) -> Result<PolicyEvaluation, TrainError> {
+    use egodrive_sim::drivers::{CagedDriver, ReferenceAction};
     let mut env = VecEnv::new(cfg.sim.clone())?;
-    let summary = if random {
-        evaluate(&mut env, &mut egodrive_sim::RandomDriver::new(seeds.first().copied().unwrap_or(0)), seeds)?
-    } else {
-        let mut driver = egodrive_sim::BaselineDriver::new(egodrive_sim::drivers::BaselineConfig::default());
-        evaluate(&mut env, &mut driver, seeds)?
+    let seed = seeds.first().copied().unwrap_or(0);
+    let summary = match reference {
+        Reference::Baseline => evaluate(
+            &mut env,
+            &mut egodrive_sim::BaselineDriver::new(egodrive_sim::drivers::BaselineConfig::default()),
+            seeds,
+        )?,
+        Reference::Standing => {
+            let mut d = CagedDriver::new(ReferenceAction::Standing, &env, cfg.limits);
+            evaluate(&mut env, &mut d, seeds)?
+        }
+        Reference::CagedRandom => {
+            let mut d = CagedDriver::new(ReferenceAction::Random { seed }, &env, cfg.limits);
+            evaluate(&mut env, &mut d, seeds)?
+        }
+        Reference::Random => evaluate(&mut env, &mut egodrive_sim::RandomDriver::new(seed), seeds)?,
     };
     Ok(PolicyEvaluation::from_summary(seeds, &summary))
 }

@@ -3,13 +3,17 @@
 //! - [`BaselineDriver`]: scripted, with privileged ground truth (lane centres, obstacles):
 //!   the yardstick for what a good driver earns, and the proof the world is drivable;
 //! - [`RandomDriver`]: uniform random actions in [−1, 1]¹², expanded like the policy's;
-//! - [`PolicyDriver`]: a policy weight file run by the deployed runtime.
+//! - [`PolicyDriver`]: a policy weight file run by the deployed runtime;
+//! - [`CagedDriver`]: a standing car, or random actions, through the runtime's safety cage as
+//!   a policy's actions are (the references a policy is judged beside).
 
 pub mod baseline;
+pub mod caged;
 pub mod policy;
 pub mod random;
 
 pub use baseline::{BaselineConfig, BaselineDriver};
+pub use caged::{CagedDriver, ReferenceAction};
 pub use policy::PolicyDriver;
 pub use random::RandomDriver;
 
