@@ -235,8 +235,8 @@ pub enum Preset {
     /// paper's image-only input and one plan: 120 updates, about 4 minutes on 2 cores.
     QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
-    /// steps (under a minute on 2 cores), so a 10-trial study, two at a time, takes about
-    /// 3 minutes.
+    /// steps (14–21 s on 2 cores), so the 10-trial quick study, two at a time, takes 85 s
+    /// (measured: README, the study's figures).
     QuickTrial,
     /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
     Paper,
