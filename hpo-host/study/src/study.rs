@@ -695,6 +695,72 @@ function = "branin"
         }
     }
 
+    /// Dotted paths of the leaf keys of `v` (array-of-table entries share their array's path;
+    /// `objective.env` holds user names, so it is a leaf).
+    fn leaf_keys(prefix: &str, v: &toml::Value, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            toml::Value::Table(t) if prefix != "objective.env" => {
+                for (k, v) in t {
+                    let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    leaf_keys(&path, v, out);
+                }
+            }
+            toml::Value::Array(a) if a.iter().all(|x| x.is_table()) && !a.is_empty() => {
+                for x in a {
+                    leaf_keys(prefix, x, out);
+                }
+            }
+            _ => {
+                out.insert(prefix.to_string());
+            }
+        }
+    }
+
+    #[test]
+    fn the_study_file_reference_lists_every_key() {
+        use crate::proposal::{BatchStrategy, Lie};
+        let mut spec = StudySpec::from_toml(FILE).expect("parses");
+        spec.initial_workers = Some(1);
+        spec.q = Some(1);
+        spec.budget.initial = Some(4);
+        spec.budget.initial_fraction = Some(0.5);
+        spec.space = Some(SearchSpaceSpec::paper());
+        let objectives = [
+            ObjectiveSpec::Synthetic {
+                function: crate::synthetic::SyntheticFunction::Branin,
+                noise_sd: 0.0,
+                delay_ms: 0,
+            },
+            ObjectiveSpec::Command {
+                program: "p".into(),
+                args: vec!["a".into()],
+                env: [("K".to_string(), "v".to_string())].into(),
+                timeout_s: Some(1.0),
+            },
+            ObjectiveSpec::PpoTrainer { preset: Some("p".into()), config: Some("c".into()), timeout_s: Some(1.0) },
+        ];
+        let strategies = [
+            BatchStrategy::KrigingBeliever,
+            BatchStrategy::ConstantLiar { lie: Lie::Min },
+            BatchStrategy::MonteCarloQei { samples: 8 },
+        ];
+        let mut schema = std::collections::BTreeSet::new();
+        for (objective, strategy) in objectives.into_iter().zip(strategies) {
+            spec.objective = objective;
+            spec.optimizer.strategy = strategy;
+            let value = toml::Value::try_from(&spec).expect("serialises");
+            leaf_keys("", &value, &mut schema);
+        }
+        let doc = include_str!("../../../docs/study-file.md");
+        let documented: std::collections::BTreeSet<String> = doc
+            .lines()
+            .filter_map(|l| l.strip_prefix("| `"))
+            .filter_map(|l| l.split('`').next())
+            .map(str::to_string)
+            .collect();
+        assert_eq!(documented, schema, "docs/study-file.md and the study file's keys differ");
+    }
+
     #[test]
     fn the_example_study_files_check() {
         for text in [include_str!("../../studies/branin.toml"), include_str!("../../studies/command.toml")] {
