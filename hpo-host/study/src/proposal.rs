@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 /// How a batch of q points (or one point next to running trials) is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", tag = "kind")]
+#[serde(rename_all = "kebab-case", tag = "kind", deny_unknown_fields)]
 pub enum BatchStrategy {
     /// Each chosen or pending point is added to the GP with its predicted mean as its value.
     KrigingBeliever,

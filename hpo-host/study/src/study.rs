@@ -761,6 +761,60 @@ function = "branin"
         assert_eq!(documented, schema, "docs/study-file.md and the study file's keys differ");
     }
 
+    /// One misspelt key in each table a user writes: the error names it. (Not covered: a key next
+    /// to `kind = "kriging-believer"`, a unit variant, which serde's internally tagged enums
+    /// accept with extra keys.)
+    #[test]
+    fn every_table_rejects_an_unknown_key_by_name() {
+        let base = r#"
+name = "t"
+direction = "minimize"
+seed = 3
+workers = 2
+[budget]
+total = 10
+[objective]
+OBJECTIVE
+[optimizer]
+[optimizer.strategy]
+kind = "STRATEGY"
+[optimizer.gp]
+[optimizer.maximizer]
+[space]
+[[space.parameter]]
+name = "x"
+type = "float"
+low = 0.0
+high = 1.0
+"#;
+        let command = "kind = \"command\"\nprogram = \"x\"\n[objective.env]\nA = \"1\"";
+        let file = |objective: &str, strategy: &str| base.replace("OBJECTIVE", objective).replace("STRATEGY", strategy);
+        let kb = file(command, "kriging-believer");
+        let cases: Vec<(String, &str)> = vec![
+            (kb.replace("workers = 2", "workers = 2\nwrokers = 2"), "wrokers"),
+            (kb.replace("total = 10", "total = 10\ntotla = 10"), "totla"),
+            (kb.replace("program = \"x\"", "program = \"x\"\nprogramm = \"y\""), "programm"),
+            (file("kind = \"synthetic\"\nfunction = \"branin\"\nnoise = 1.0", "kriging-believer"), "noise"),
+            (file("kind = \"ppo-trainer\"\npreset = \"p\"\npresets = \"q\"", "kriging-believer"), "presets"),
+            (kb.replace("[optimizer]\n", "[optimizer]\nstrategyy = 1\n"), "strategyy"),
+            (kb.replace("[optimizer.gp]\n", "[optimizer.gp]\nstart = 3\n"), "start"),
+            (kb.replace("[optimizer.maximizer]\n", "[optimizer.maximizer]\nincumbent = 3\n"), "incumbent"),
+            (file(command, "monte-carlo-qei\"\nsample = \"8"), "sample"),
+            (file(command, "constant-liar\"\nlie = \"min\"\nlies = \"max"), "lies"),
+            (kb.replace("[[space.parameter]]\n", "[[space.parameter]]\nscael = \"log10\"\n"), "scael"),
+            (kb.replace("[space]\n", "[space]\nparameters = []\n"), "parameters"),
+        ];
+        for (text, key) in cases {
+            match StudySpec::from_toml(&text) {
+                Err(StudySpecError::Toml { message }) => {
+                    assert!(message.contains(&format!("`{key}`")), "{key}: {message}")
+                }
+                other => panic!("{key}: accepted or wrong error: {other:?}"),
+            }
+        }
+        StudySpec::from_toml(&kb).expect("the base file parses");
+    }
+
     #[test]
     fn the_example_study_files_check() {
         for text in [include_str!("../../studies/branin.toml"), include_str!("../../studies/command.toml")] {
