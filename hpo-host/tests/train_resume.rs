@@ -120,4 +120,20 @@ fn a_killed_training_run_resumes_from_its_checkpoint() {
     let interventions = share(&report["intervention_rate"]).expect("intervention_rate in [0, 1]");
     let largest_but_clamp = rules.iter().filter(|(k, _)| *k != "ActionClamped").filter_map(|(_, v)| v.as_f64());
     assert!(largest_but_clamp.fold(0.0, f64::max) <= interventions + 1e-6, "{report}");
+
+    // The references on seeds of the caller's choosing: the policy, the baseline, a standing car
+    // and the random driver through the same cage, in one JSON, all on the same seeds.
+    let refs = Command::new(BIN)
+        .args(["eval", "--seeds", "1", "--first-seed", "7", "--max-episode-steps", "200", "--references", "--policy"])
+        .arg(run.join("best.policy"))
+        .output()
+        .expect("evaluates");
+    assert!(refs.status.success(), "eval failed: {}", String::from_utf8_lossy(&refs.stderr));
+    let all: serde_json::Value = serde_json::from_slice(&refs.stdout).expect("eval prints JSON");
+    for who in ["policy", "baseline", "standing", "random_caged", "random"] {
+        assert_eq!(all[who]["seeds"], serde_json::json!([7]), "{who}: {all}");
+    }
+    // The standing car never gets far; the baseline drives on.
+    let distance = |who: &str| all[who]["mean_distance"].as_f64().expect("distance");
+    assert!(distance("standing") < 50.0 && distance("baseline") > 5.0 * distance("standing"), "{all}");
 }

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use egodrive_ppo::eval::{evaluate_policy, evaluate_reference, held_out_seeds};
+use egodrive_ppo::eval::{HELD_OUT_SEED_BASE, Reference, evaluate_driver, evaluate_policy};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,6 +15,10 @@ pub struct EvalArgs {
     /// Held-out seeds to evaluate (one episode per agent and seed).
     #[arg(long, default_value_t = 20)]
     seeds: usize,
+    /// The first seed: seeds N, N+1, ... (default: the held-out base, 1,000,000, which no
+    /// training run resets from).
+    #[arg(long, default_value_t = HELD_OUT_SEED_BASE)]
+    first_seed: u64,
     /// The training config the policy was trained with (default: config.toml beside the
     /// policy, else the quick preset). Its simulator and safety limits are used.
     #[arg(long, conflicts_with = "preset")]
@@ -25,8 +29,9 @@ pub struct EvalArgs {
     /// Episode length limit in decisions (default: the config's).
     #[arg(long)]
     max_episode_steps: Option<u32>,
-    /// Also evaluate the scripted baseline and the random driver on the same seeds and
-    /// config (the yardsticks), printed beside the policy's figures.
+    /// Also evaluate, on the same seeds and config, the references no policy can game: the
+    /// scripted baseline, a standing car and the random driver, both through the policy's
+    /// safety cage, and the random driver without it; printed beside the policy's figures.
     #[arg(long)]
     references: bool,
 }
@@ -46,13 +51,21 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         cfg.sim.max_episode_steps = n;
     }
     let weights = std::fs::read(&a.policy).with_context(|| format!("reading {}", a.policy.display()))?;
-    let seeds = held_out_seeds(a.seeds);
+    let seeds: Vec<u64> = (0..a.seeds as u64).map(|k| a.first_seed + k).collect();
     let report =
         evaluate_policy(&weights, &cfg, &seeds).with_context(|| format!("evaluating {}", a.policy.display()))?;
     if a.references {
-        let baseline = evaluate_reference(&cfg, &seeds, false)?;
-        let random = evaluate_reference(&cfg, &seeds, true)?;
-        let all = serde_json::json!({ "policy": report, "baseline": baseline, "random": random });
+        let baseline = evaluate_driver(&cfg, &seeds, Reference::Baseline)?;
+        let standing = evaluate_driver(&cfg, &seeds, Reference::Standing)?;
+        let random_caged = evaluate_driver(&cfg, &seeds, Reference::CagedRandom)?;
+        let random = evaluate_driver(&cfg, &seeds, Reference::Random)?;
+        let all = serde_json::json!({
+            "policy": report,
+            "baseline": baseline,
+            "standing": standing,
+            "random_caged": random_caged,
+            "random": random,
+        });
         println!("{}", serde_json::to_string_pretty(&all)?);
     } else {
         println!("{}", serde_json::to_string_pretty(&report)?);
