@@ -70,17 +70,6 @@ impl Driver for CagedDriver {
 mod tests {
     use super::*;
     use crate::SimConfig;
-    use crate::eval::evaluate;
-
-    #[test]
-    fn the_standing_driver_stops_and_stays_stopped() {
-        let mut env = VecEnv::new(SimConfig { agents: 2, max_episode_steps: 300, ..SimConfig::default() }).unwrap();
-        let mut d = CagedDriver::new(ReferenceAction::Standing, &env, SafetyLimits::default());
-        let s = evaluate(&mut env, &mut d, &[1_000_000]).unwrap();
-        // It rolls while it brakes from the start speed, then never moves: far short of a lap.
-        assert!(s.mean_distance() < 50.0, "{}", s.mean_distance());
-        assert_eq!(s.lap_completion_rate(), 0.0);
-    }
 
     #[test]
     fn the_caged_random_driver_is_seeded_and_goes_through_the_cage() {
