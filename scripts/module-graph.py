@@ -7,6 +7,7 @@ A imports B when code (not a comment) under A names `crate::B`. Prints one line 
 
     scripts/module-graph.py            every crate, check only (prints circles)
     scripts/module-graph.py --print    the graph too (ARCHITECTURE.md copies it)
+    scripts/module-graph.py --check-doc ARCHITECTURE.md   also fail when the copy there is stale
 """
 import pathlib
 import re
@@ -73,17 +74,25 @@ def circle(edges):
 def main():
     show = "--print" in sys.argv
     bad = False
+    text = []
     for crate in CRATES:
         edges = graph(ROOT / crate / "src")
-        if show:
-            print(f"{crate}/")
-            for m in sorted(edges):
-                deps = ", ".join(sorted(edges[m])) or "(none)"
-                print(f"  {m} -> {deps}")
+        text.append(f"{crate}/")
+        for m in sorted(edges):
+            deps = ", ".join(sorted(edges[m])) or "(none)"
+            text.append(f"  {m} -> {deps}")
         c = circle(edges)
         if c:
             bad = True
             print(f"{crate}: import circle {' -> '.join(c)}", file=sys.stderr)
+    if show:
+        print("\n".join(text))
+    if "--check-doc" in sys.argv:
+        doc = (ROOT / sys.argv[sys.argv.index("--check-doc") + 1]).read_text()
+        block = doc.split("## Module graphs", 1)[-1].split("```\n", 1)[-1].split("```", 1)[0]
+        if block.strip() != "\n".join(text).strip():
+            bad = True
+            print("the module graphs in the doc are stale: paste `scripts/module-graph.py --print`", file=sys.stderr)
     if bad:
         sys.exit(1)
     if not show:

@@ -17,7 +17,7 @@ cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
 
 step "module graphs: no import circle inside a crate"
-python3 scripts/module-graph.py
+python3 scripts/module-graph.py --check-doc ARCHITECTURE.md
 
 step "the study engine builds without the deep-learning stack"
 # egodrive-study (LHS, GP, EI, storage, report) must not pull in burn or the trainer.
