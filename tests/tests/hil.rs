@@ -370,3 +370,18 @@ fn issue52_sigint_stops_the_node_cleanly() {
 fn issue52_sigterm_stops_the_node_cleanly() {
     signal_stops(Target::Node, "TERM", "nt");
 }
+
+/// The README's Python lines are the ones `scripts/hil_snippet.py` runs (the Python client test
+/// above executes that file): a README line that drifts from the code fails here.
+#[test]
+fn issue52_the_readme_python_lines_are_the_snippet_the_test_runs() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let readme = std::fs::read_to_string(root.join("README.md")).expect("README.md");
+    let snippet = std::fs::read_to_string(root.join("scripts/hil_snippet.py")).expect("hil_snippet.py");
+    let block = readme.split("```python\n").nth(1).and_then(|b| b.split("```").next()).expect("a python block");
+    let lines: Vec<&str> = block.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    assert!(lines.len() >= 3, "{lines:?}");
+    for line in lines {
+        assert!(snippet.lines().any(|l| l.trim() == line), "README line not in scripts/hil_snippet.py: {line}");
+    }
+}
