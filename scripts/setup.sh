@@ -7,7 +7,7 @@ need_apt=()
 command -v qemu-aarch64 >/dev/null || need_apt+=(qemu-user)
 command -v aarch64-linux-gnu-gcc >/dev/null || need_apt+=(gcc-aarch64-linux-gnu libc6-dev-arm64-cross)
 # PostgreSQL server binaries (initdb, pg_ctl): the multi-machine worker tests start a throwaway
-# server on loopback (hpo-host/tests/support/pg_server.rs); as root they run it as `postgres`.
+# server on loopback (hpo-host/study/tests/support/pg_server.rs); as root they run it as `postgres`.
 compgen -G '/usr/lib/postgresql/*/bin/initdb' >/dev/null || need_apt+=(postgresql)
 # The study report's tests: headless Chromium screenshots the HTML report, and a Python venv
 # gets statsmodels from PyPI for the ANOVA cross-check (Debian's python3 needs python3-venv).
