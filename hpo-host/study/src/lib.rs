@@ -44,12 +44,14 @@
 //! - [`report`] — [`Report`](report::Report): the Results section for any study (ANOVA,
 //!   ablation, GP LOO R², history, convergence, timing) as HTML, Markdown and CSV.
 //! - [`bench`] — the optimiser benchmark and timing probes.
+//! - [`clock`] — the wall clock trials are stamped with.
 #![warn(missing_docs)]
 // Index loops over matrix rows and columns read as the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
 pub mod acquisition;
 pub mod bench;
+pub mod clock;
 pub mod design;
 pub mod engine;
 pub mod gp;

@@ -648,10 +648,8 @@ pub fn open_store(url: &StorageUrl, study: &str) -> Result<Box<dyn StudyStore + 
     })
 }
 
-/// Unix time now, seconds.
-pub(crate) fn unix_now() -> f64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
-}
+// Unix time now, seconds (the one clock helper).
+pub(crate) use crate::clock::unix_now;
 
 /// The SQLite store.
 pub struct SqliteStore {

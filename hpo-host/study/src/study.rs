@@ -19,6 +19,7 @@
 //! free slot asks at once, and which trials have finished by then (and which are pending) depends
 //! on the order the children happen to finish in.
 
+use crate::clock::unix_now as now;
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{
     AskError, Direction, FitSummary, Optimizer, OptimizerConfig, OptimizerSettings, OptimizerSettingsError, Proposal,
@@ -36,7 +37,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 /// How EGO trials are scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -284,10 +285,6 @@ pub struct StudyProgress {
     pub best: Option<f64>,
     /// Current phase.
     pub phase: Phase,
-}
-
-fn now() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
 /// The EGO trials of ask `batch` from `proposal` (trial seeds continue after the `created`
