@@ -17,10 +17,13 @@
 //! `PGPASSWORD` and `PGDATABASE`; the URL is only ever displayed through
 //! [`redact_url`](super::redact_url). Connections use `NoTls` (loopback, cluster networks).
 
+use super::schema::{
+    MIGRATIONS, MIGRATIONS_TABLE, RawTrial, SCHEMA_VERSION, TRIAL_COLUMNS, direction_str, from_json, header_from_row,
+    json,
+};
 use super::{
-    CoordinatorRecord, FitRecord, MIGRATIONS, MIGRATIONS_TABLE, NewTrial, RawTrial, Reclaimed, SCHEMA_VERSION,
-    StoreError, StudyHeader, StudyStore, TRIAL_COLUMNS, TrialOutcome, TrialRecord, WorkerInfo, direction_str,
-    from_json, header_from_row, json, lease_expired_reason, redact_url,
+    CoordinatorRecord, FitRecord, NewTrial, Reclaimed, StoreError, StudyHeader, StudyStore, TrialOutcome, TrialRecord,
+    WorkerInfo, lease_expired_reason, redact_url,
 };
 use postgres::{Client, Config, NoTls, Row, Transaction};
 use std::cell::{Cell, RefCell};
