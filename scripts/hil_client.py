@@ -26,6 +26,7 @@ import iceoryx2 as iox2
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from hil_snippet import connect  # noqa: E402  (the scripts folder, whatever the caller's cwd)
 
+MESSAGE_VERSION = 2  # shared/src/messages.rs; version 2 added the lane model
 IMAGE_LEN = 84 * 84 * 3
 ACTION_DIM = 12
 TRAJECTORY_POINTS = 23
@@ -58,8 +59,27 @@ class EgoState(ctypes.Structure):
     ]
 
 
+class LaneModel(ctypes.Structure):
+    _fields_ = [
+        ("center_offset", ctypes.c_float),
+        ("heading", ctypes.c_float),
+        ("curvature", ctypes.c_float),
+        ("curvature_rate", ctypes.c_float),
+        ("width", ctypes.c_float),
+        ("lanes_left", ctypes.c_uint8),
+        ("lanes_right", ctypes.c_uint8),
+        ("valid", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8),
+    ]
+
+
 class Observation(ctypes.Structure):
-    _fields_ = [("header", ObservationHeader), ("ego", EgoState), ("pixels", ctypes.c_uint8 * IMAGE_LEN)]
+    _fields_ = [
+        ("header", ObservationHeader),
+        ("ego", EgoState),
+        ("lane", LaneModel),
+        ("pixels", ctypes.c_uint8 * IMAGE_LEN),
+    ]
 
 
 class ObservationV1(ctypes.Structure):
@@ -125,7 +145,11 @@ class CommandV1(ctypes.Structure):
         return "egodrive::CommandV1"
 
 
-assert ctypes.sizeof(ObservationV1) == 21240, ctypes.sizeof(ObservationV1)
+assert ctypes.sizeof(LaneModel) == 24, ctypes.sizeof(LaneModel)
+assert Observation.lane.offset == 56, Observation.lane.offset
+assert Observation.pixels.offset == 80, Observation.pixels.offset
+assert ctypes.sizeof(Observation) == 21248, ctypes.sizeof(Observation)
+assert ctypes.sizeof(ObservationV1) == 21264, ctypes.sizeof(ObservationV1)
 assert ctypes.sizeof(CommandV1) == 1200, ctypes.sizeof(CommandV1)
 
 
@@ -166,10 +190,13 @@ def main() -> int:
             continue
         if args.delay > 0:
             time.sleep(args.delay)
+        h = obs.observation.header
+        if h.version != MESSAGE_VERSION:
+            print(f"observation of message version {h.version}; this client mirrors {MESSAGE_VERSION}", file=sys.stderr)
+            return 2
         cmd = CommandV1()
         cmd.frame = obs.frame
-        h = obs.observation.header
-        cmd.command.header.version = 1
+        cmd.command.header.version = MESSAGE_VERSION
         cmd.command.header.agent = h.agent
         cmd.command.header.sequence = h.sequence
         cmd.command.header.timestamp_ns = h.timestamp_ns

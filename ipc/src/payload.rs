@@ -11,10 +11,10 @@
 //!
 //! | service | type name | direction | size (B) | layout |
 //! |---|---|---|---|---|
-//! | `egodrive/observation` | `egodrive::ObservationV1` | sim → node, trainer | 21,240 | [`Frame`] (16) · `Observation` (21,224: header 32, ego 24, image 84·84·3) |
+//! | `egodrive/observation` | `egodrive::ObservationV1` | sim → node, trainer | 21,264 | [`Frame`] (16) · `Observation` (21,248: header 32, ego 24, lane 24, image 84·84·3) |
 //! | `egodrive/command` | `egodrive::CommandV1` | node → sim, trainer | 1,200 | [`Frame`] · policy_seq u64 · flags u32 · reserved u32 · `Command` |
 //! | `egodrive/noise` | `egodrive::NoiseV1` | trainer → node | 72 | [`Frame`] · 12 × f32 standard-normal draws · choice f32 · flags u32 |
-//! | `egodrive/step` | `egodrive::StepResultV1` | sim → trainer | 21,312 | [`Frame`] · flags · verdict · reward terms · episode counters · final `Observation` |
+//! | `egodrive/step` | `egodrive::StepResultV1` | sim → trainer | 21,344 | [`Frame`] · flags · verdict · 9 reward terms · episode counters · final `Observation` (at 96) |
 //! | `egodrive/control` | `egodrive::ControlV1` | trainer → sim | 24 | kind u32 · reserved u32 · seed u64 · request u64 |
 //! | `egodrive/policy` | `egodrive::PolicyHeaderV1` + `[u8]` | trainer → node | 24 + n | user header; slice = weight file ‖ postcard runtime config |
 //!
@@ -76,7 +76,7 @@ pub struct ObservationV1 {
 zero_copy!(ObservationV1, "egodrive::ObservationV1");
 
 impl ObservationV1 {
-    /// Overwrites `self` with `src` as one copy of its 21,240 bytes (what `clone` means for
+    /// Overwrites `self` with `src` as one copy of its 21,264 bytes (what `clone` means for
     /// this plain-data type), with no temporary on the stack: how a receiver keeps an
     /// observation past the sample's life in a buffer it allocated once.
     pub fn copy_from(&mut self, src: &ObservationV1) {
@@ -159,7 +159,7 @@ pub struct StepResultV1 {
     /// The reward (sum of `reward_terms`).
     pub reward: f32,
     /// Weighted reward terms in `RewardBreakdown::NAMES` order.
-    pub reward_terms: [f32; 8],
+    pub reward_terms: [f32; 9],
     /// Disturbance rating D ∈ [0, 10].
     pub disturbance: f32,
     /// Progress along the track in this step, m.
@@ -234,8 +234,8 @@ const _: () = {
     assert!(size_of::<CommandV1>() == 1200);
     assert!(size_of::<RawReplyV1>() == size_of::<CommandV1>());
     assert!(size_of::<Frame>() == 16);
-    assert!(size_of::<Observation>() == 21_224);
-    assert!(size_of::<ObservationV1>() == 21_240);
+    assert!(size_of::<Observation>() == 21_248);
+    assert!(size_of::<ObservationV1>() == 21_264);
     assert!(align_of::<ObservationV1>() == 8);
     assert!(offset_of!(ObservationV1, observation) == 16);
     assert!(offset_of!(CommandV1, command) == 32);
@@ -243,6 +243,6 @@ const _: () = {
     assert!(size_of::<ControlV1>() == 24);
     assert!(size_of::<PolicyHeaderV1>() == 24);
     assert!(size_of::<RawFrameV1>() == size_of::<ObservationV1>());
-    assert!(offset_of!(StepResultV1, final_observation) == 88);
-    assert!(size_of::<StepResultV1>() == 21_312);
+    assert!(offset_of!(StepResultV1, final_observation) == 96);
+    assert!(size_of::<StepResultV1>() == 21_344);
 };

@@ -1,4 +1,4 @@
-//! HIL round trip: an `ObservationV1` (21,240 B) published → the node's `CommandV1` (1,200 B)
+//! HIL round trip: an `ObservationV1` (21,264 B) published → the node's `CommandV1` (1,200 B)
 //! received, beside a raw iceoryx2 ping-pong of the same sizes (the oracle), in one run, in
 //! busy-poll and blocking modes.
 //!
@@ -168,7 +168,7 @@ fn raw(domain: &Domain, wait: WaitMode, seq: &mut u64, n: usize, out: &mut Vec<f
     let notifier = ev_ping.notifier_builder().create().unwrap();
     let listener = ev_pong.listener_builder().create().unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    let template = RawFrameV1 { bytes: [7; 2655] };
+    let template = RawFrameV1 { bytes: [7; size_of::<ObservationV1>() / 8] };
     let client = Client {
         publ: &publ,
         sub: &sub,
@@ -380,7 +380,7 @@ fn main() {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(20_000);
     let n_runtime = (n / 4).max(ROUNDS);
     let cores = std::thread::available_parallelism().map_or(0, |c| c.get());
-    println!("HIL round trip, ObservationV1 21,240 B out / CommandV1 1,200 B back, µs");
+    println!("HIL round trip, ObservationV1 21,264 B out / CommandV1 1,200 B back, µs");
     println!(
         "{ROUNDS} alternating rounds per mode, {WARMUP_PER_ROUND} warm-up round trips per path and round; \
          {cores} cores; load average at start {}",

@@ -24,7 +24,7 @@ typedef struct {
   float noise[EGODRIVE_ACTION_DIM];
   uint32_t reserved;
 } egd_case;
-_Static_assert(sizeof(egd_case) == 21288, "a case: 21,288 bytes, as the writer lays it");
+_Static_assert(sizeof(egd_case) == 21312, "a case: 21,312 bytes, as the writer lays it");
 
 static uint64_t egd_eat(uint64_t h, const void *bytes, size_t n) {
   const uint8_t *b = (const uint8_t *)bytes;

@@ -60,7 +60,8 @@ static void expect_status(EgodriveStatus got, EgodriveStatus want, const char *w
   }
 }
 
-/* A valid observation: road-coloured image, 10 m/s, at time 1 s. */
+/* A valid observation: road-coloured image, 10 m/s, at time 1 s, on the centre line of a
+ * straight 3.5 m lane (the lane model of Rust's Observation::new). */
 static void road_observation(EgodriveObservation *o) {
   memset(o, 0, sizeof *o);
   o->header.version = egodrive_message_version();
@@ -71,6 +72,8 @@ static void road_observation(EgodriveObservation *o) {
   o->header.channels = 3;
   o->ego.speed = 10.0f;
   o->ego.timestamp_ns = 1000000000ull;
+  o->lane.width = 3.5f;
+  o->lane.valid = 1;
   for (size_t i = 0; i < EGODRIVE_IMAGE_LEN; i += 3) {
     o->image.pixels[i] = 128;
     o->image.pixels[i + 1] = 64;
@@ -150,6 +153,11 @@ static int bad_input(const uint8_t *weights, size_t weights_len) {
   expect_status(egodrive_runtime_init(memory, sizeof memory, weights, weights_len, &config),
                 EGODRIVE_STATUS_TRAJECTORY_CONFIG, "init, zero knot spacing");
   egodrive_runtime_config_default(&config);
+  expect(config.trajectory.lateral_frame == EgodriveLateralFrame_LANE, "the default config's frame is the lane's");
+  config.trajectory.lateral_frame = 7;
+  expect_status(egodrive_runtime_init(memory, sizeof memory, weights, weights_len, &config),
+                EGODRIVE_STATUS_TRAJECTORY_CONFIG, "init, lateral frame 7");
+  egodrive_runtime_config_default(&config);
   config.camera.hfov = 4.0f;
   expect_status(egodrive_runtime_init(memory, sizeof memory, weights, weights_len, &config), EGODRIVE_STATUS_CAMERA,
                 "init, field of view above pi");
@@ -199,6 +207,30 @@ static int bad_input(const uint8_t *weights, size_t weights_len) {
   expect_status(egodrive_runtime_step(memory, &obs, NULL, 1000000000ull, &cmd, &outcome), EGODRIVE_STATUS_OK,
                 "step, NaN speed");
   expect(outcome == EGODRIVE_OUTCOME_MINIMUM_RISK, "NaN speed: minimum-risk manoeuvre");
+  road_observation(&obs);
+  obs.lane.valid = 0;
+  expect_status(egodrive_runtime_step(memory, &obs, NULL, 1000000000ull, &cmd, &outcome), EGODRIVE_STATUS_OK,
+                "step, no lane seen (lane.valid = 0)");
+  expect(outcome == EGODRIVE_OUTCOME_MINIMUM_RISK && (cmd.safety.flags & EGODRIVE_SAFETY_RULE_INPUT_INVALID),
+         "no lane in the lane frame: minimum-risk manoeuvre, input-invalid flag");
+  road_observation(&obs);
+  obs.lane.width = NAN;
+  expect_status(egodrive_runtime_step(memory, &obs, NULL, 1000000000ull, &cmd, &outcome), EGODRIVE_STATUS_OK,
+                "step, NaN lane width");
+  expect(outcome == EGODRIVE_OUTCOME_MINIMUM_RISK && (cmd.safety.flags & EGODRIVE_SAFETY_RULE_INPUT_INVALID),
+         "NaN lane width: minimum-risk manoeuvre, input-invalid flag");
+
+  /* The ego frame does not read the lane model: no lane seen is not invalid input there. */
+  egodrive_runtime_config_default(&config);
+  config.trajectory.lateral_frame = EgodriveLateralFrame_EGO;
+  config.trajectory.lateral_range = 12.0f;
+  expect_status(egodrive_runtime_init(memory, sizeof memory, weights, weights_len, &config), EGODRIVE_STATUS_OK,
+                "init in the ego frame");
+  road_observation(&obs);
+  obs.lane.valid = 0;
+  expect_status(egodrive_runtime_step(memory, &obs, NULL, 1000000000ull, &cmd, &outcome), EGODRIVE_STATUS_OK,
+                "step in the ego frame, no lane seen");
+  expect(!(cmd.safety.flags & EGODRIVE_SAFETY_RULE_INPUT_INVALID), "ego frame, no lane seen: input not invalid");
 
   /* Messages. */
   int all_named = 1;

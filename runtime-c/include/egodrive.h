@@ -48,7 +48,7 @@
 /**
  * The layout fingerprint of the payloads this header describes (see the module docs).
  */
-#define EGODRIVE_PAYLOAD_LAYOUT_FINGERPRINT 3808517341
+#define EGODRIVE_PAYLOAD_LAYOUT_FINGERPRINT 963915361
 
 /**
  * Bytes of runtime memory the caller provides: an upper bound for every supported target
@@ -150,7 +150,8 @@ enum EgodriveStatus
    */
   EGODRIVE_STATUS_WEIGHTS_NON_FINITE = 22,
   /**
-   * Config: the trajectory config has a non-finite or non-positive value.
+   * Config: the trajectory config has a non-finite or non-positive value, or a lateral
+   * frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
    */
   EGODRIVE_STATUS_TRAJECTORY_CONFIG = 30,
   /**
@@ -283,6 +284,23 @@ typedef uint32_t EgodriveSafetyRule;
 #endif // __cplusplus
 
 /**
+ * The frame of the knots' lateral offsets (DESIGN §3). A `u32` underneath, not a Rust enum:
+ * the C interface passes it in a struct, and a value C writes that no variant has must be a
+ * refused config, not undefined behaviour.
+ */
+typedef uint32_t EgodriveLateralFrame;
+/**
+ * Offsets from the ego car's own axis (the frame of policies trained before 2026-12-25:
+ * following a bend takes large outputs).
+ */
+#define EgodriveLateralFrame_EGO 0
+/**
+ * Offsets from the current lane's centre line, along the lane ([`crate::LaneModel`]):
+ * all zeros follows the lane, a held offset of one lane width changes lanes.
+ */
+#define EgodriveLateralFrame_LANE 1
+
+/**
  * How the 12 network outputs become knots (DESIGN §3). `#[repr(C)]`: the C interface
  * (`runtime-c`) takes it as it is.
  */
@@ -292,15 +310,20 @@ typedef struct EgodriveTrajectoryConfig {
    */
   float knot_dt;
   /**
-   * Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left. Default 12:
-   * in the ego frame a 100 m-radius turn bends the lane centre ≈ 8 m aside within a 3 s
-   * horizon at 13 m/s, so 1.5 lanes (5.25 m) would force the car to crawl through turns.
+   * Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left of the
+   * frame's axis. Default 4.5 in the lane frame: one lane (3.5 m) and a metre to spare. In
+   * the ego frame policies used 12: there a 100 m-radius turn bends the lane centre ≈ 8 m
+   * aside within a 3 s horizon at 13 m/s.
    */
   float lateral_range;
   /**
    * Speed range: an output in [−1, 1] maps to [0, `speed_range`] m/s. Default 20.
    */
   float speed_range;
+  /**
+   * The frame of the lateral offsets. Default [`LateralFrame::LANE`].
+   */
+  EgodriveLateralFrame lateral_frame;
 } EgodriveTrajectoryConfig;
 
 /**
@@ -321,23 +344,23 @@ typedef struct EgodriveSafetyLimits {
    */
   float max_accel;
   /**
-   * Hardest planned braking, m/s² (positive). Default 6.0.
+   * Hardest planned braking, m/s² (positive). Default 4.05.
    */
   float max_decel;
   /**
-   * Largest |jerk|, m/s³. Default 12.
+   * Largest |jerk|, m/s³. Default 3.6.
    */
   float max_jerk;
   /**
-   * Largest |curvature|, 1/m. Default 0.25.
+   * Largest |curvature|, 1/m. Default 0.18.
    */
   float max_curvature;
   /**
-   * Largest |dκ/ds|, 1/m². Default 0.03.
+   * Largest |dκ/ds|, 1/m². Default 0.018.
    */
   float max_curvature_rate;
   /**
-   * Largest lateral acceleration v²|κ|, m/s². Default 5.0.
+   * Largest lateral acceleration v²|κ|, m/s². Default 3.6.
    */
   float max_lateral_accel;
   /**
@@ -353,7 +376,7 @@ typedef struct EgodriveSafetyLimits {
    */
   float comfort_decel;
   /**
-   * Jerk of braking ramps, m/s³. Default 10.
+   * Jerk of braking ramps, m/s³. Default 3.6.
    */
   float brake_jerk;
   /**
@@ -491,6 +514,75 @@ typedef struct EgodriveEgoState {
 #define EgodriveEgoState_FEATURE_SCALE { 10.0, 3.0, 0.5, 0.5, }
 
 /**
+ * The current lane as a production front camera reports it (a Mobileye-style lane model):
+ * the lane centre's lateral position as a cubic in the distance ahead, in the ego frame,
+ * y(x) = c0 + c1·x + c2·x² + c3·x³ with c0 = `center_offset`, c1 = `heading`,
+ * c2 = `curvature`/2, c3 = `curvature_rate`/6.
+ *
+ * Why an input of its own: the policy's knots are offsets from this lane's centre
+ * (DESIGN §3), so all zeros follows the lane and a held offset of one lane width changes
+ * lanes, whatever the road's bend. The "current" lane is the one whose centre is nearest to
+ * the rear axle; it changes as the car crosses a lane line.
+ */
+typedef struct EgodriveLaneModel {
+  /**
+   * Lateral position of the lane centre at the rear axle, m (positive: the centre is to
+   * the left, so the car is right of it).
+   */
+  float center_offset;
+  /**
+   * Slope dy/dx of the lane centre at the rear axle: the tangent of the lane's heading
+   * relative to the car's (positive: the lane turns away to the left of the car's heading).
+   */
+  float heading;
+  /**
+   * Curvature of the lane centre, 1/m (positive turns left).
+   */
+  float curvature;
+  /**
+   * Derivative of the curvature along the lane, 1/m².
+   */
+  float curvature_rate;
+  /**
+   * Width of the lane, m.
+   */
+  float width;
+  /**
+   * Lanes to the left of the current one.
+   */
+  uint8_t lanes_left;
+  /**
+   * Lanes to the right of the current one.
+   */
+  uint8_t lanes_right;
+  /**
+   * 1 when the lane was measured, 0 when no lane is seen (the runtime then cannot place
+   * lane-relative knots and stops the car).
+   */
+  uint8_t valid;
+  /**
+   * Zero.
+   */
+  uint8_t reserved;
+} EgodriveLaneModel;
+/**
+ * Largest plausible |centre offset|, m.
+ */
+#define EgodriveLaneModel_MAX_OFFSET 10.0
+/**
+ * Largest plausible |heading| slope.
+ */
+#define EgodriveLaneModel_MAX_HEADING 1.0
+/**
+ * Largest plausible |curvature|, 1/m.
+ */
+#define EgodriveLaneModel_MAX_CURVATURE 0.5
+/**
+ * Largest plausible |curvature rate|, 1/m².
+ */
+#define EgodriveLaneModel_MAX_CURVATURE_RATE 0.05
+
+/**
  * An 84×84×3 semantic-segmentation frame, HWC, one palette colour per pixel.
  */
 typedef struct EgodriveSegmentationImage {
@@ -512,6 +604,10 @@ typedef struct EgodriveObservation {
    * Vehicle state.
    */
   struct EgodriveEgoState ego;
+  /**
+   * The current lane, from the front camera's lane model.
+   */
+  struct EgodriveLaneModel lane;
   /**
    * Camera frame.
    */

@@ -147,7 +147,8 @@ pub unsafe extern "C" fn egodrive_runtime_init(
     } else {
         match checked(config) {
             // SAFETY: non-null, aligned, readable (the caller's contract); every bit
-            // pattern of its f32 fields is a valid value, and `Runtime::new` checks them.
+            // pattern of its fields (f32s, the frame's u32) is a valid value, and
+            // `Runtime::new` checks them (an unknown frame is a `TrajectoryConfig` error).
             Ok(c) => unsafe { c.read() }.into(),
             Err(e) => return e,
         }

@@ -11,8 +11,8 @@ use core::mem::{align_of, offset_of, size_of};
 
 use egodrive_shared::dims;
 use egodrive_shared::{
-    CameraModel, Command, CommandHeader, EgoState, MESSAGE_VERSION, Observation, ObservationHeader, PolicyOutput,
-    SafetyLimits, SafetyReport, SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
+    CameraModel, Command, CommandHeader, EgoState, LaneModel, MESSAGE_VERSION, Observation, ObservationHeader,
+    PolicyOutput, SafetyLimits, SafetyReport, SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
 };
 
 use crate::config::EgodriveRuntimeConfig;
@@ -41,7 +41,7 @@ const _: () = assert!(
 pub const EGODRIVE_ABI_VERSION: u32 = 1;
 
 /// The layout fingerprint of the payloads this header describes (see the module docs).
-pub const EGODRIVE_PAYLOAD_LAYOUT_FINGERPRINT: u32 = 0xe301_5cdd;
+pub const EGODRIVE_PAYLOAD_LAYOUT_FINGERPRINT: u32 = 0x3974_2e61;
 
 /// Size, alignment and field offsets of `$ty`, as words.
 macro_rules! layout {
@@ -55,15 +55,27 @@ const WORDS: &[&[usize]] = &[
     &[MESSAGE_VERSION as usize],
     &layout!(ObservationHeader, version, agent, sequence, timestamp_ns, height, width, channels, reserved),
     &layout!(EgoState, speed, accel, yaw_rate, steering, timestamp_ns),
+    &layout!(
+        LaneModel,
+        center_offset,
+        heading,
+        curvature,
+        curvature_rate,
+        width,
+        lanes_left,
+        lanes_right,
+        valid,
+        reserved
+    ),
     &layout!(SegmentationImage, pixels),
-    &layout!(Observation, header, ego, image),
+    &layout!(Observation, header, ego, lane, image),
     &layout!(TrajectoryPoint, x, y, heading, curvature, arc_length, dkappa_ds, speed, accel, time, jerk),
     &layout!(Trajectory, points),
     &layout!(SafetyReport, flags, clamped_values, fallback_used, reserved, blend, stop_distance),
     &layout!(PolicyOutput, raw_action, mean, log_std, log_prob, value),
     &layout!(CommandHeader, version, agent, sequence, timestamp_ns, policy_id, reserved),
     &layout!(Command, header, trajectory, safety, policy),
-    &layout!(TrajectoryConfig, knot_dt, lateral_range, speed_range),
+    &layout!(TrajectoryConfig, knot_dt, lateral_range, speed_range, lateral_frame),
     &layout!(
         SafetyLimits,
         max_observation_age,

@@ -51,7 +51,8 @@ pub enum EgodriveStatus {
     WeightsMisaligned = 21,
     /// Weight file: a parameter is NaN or infinite.
     WeightsNonFinite = 22,
-    /// Config: the trajectory config has a non-finite or non-positive value.
+    /// Config: the trajectory config has a non-finite or non-positive value, or a lateral
+    /// frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
     TrajectoryConfig = 30,
     /// Config: the safety limits have a non-finite or non-positive value.
     SafetyLimits = 31,
@@ -139,7 +140,9 @@ impl EgodriveStatus {
             Self::WeightsTensorPlacement => c"a tensor is misplaced in the data region",
             Self::WeightsMisaligned => c"weight bytes must start on a 16-byte boundary",
             Self::WeightsNonFinite => c"a tensor holds a non-finite value",
-            Self::TrajectoryConfig => c"trajectory config has a non-finite or non-positive value",
+            Self::TrajectoryConfig => {
+                c"trajectory config has a non-finite or non-positive value, or an unknown lateral frame"
+            }
             Self::SafetyLimits => c"safety limits have a non-finite or non-positive value",
             Self::Camera => c"camera model is not usable",
         }

@@ -5,9 +5,9 @@ use core::ffi::{CStr, c_void};
 use core::ptr::null;
 
 use egodrive_runtime_c::ffi::*;
-use egodrive_runtime_c::{EGODRIVE_RUNTIME_MEMORY_SIZE, EgodriveStatus};
+use egodrive_runtime_c::{EGODRIVE_RUNTIME_MEMORY_SIZE, EgodriveRuntimeConfig, EgodriveStatus};
 use egodrive_shared::weights::AlignedBytes;
-use egodrive_shared::{Class, Command, EgoState, Observation, SegmentationImage};
+use egodrive_shared::{Class, Command, EgoState, LateralFrame, Observation, SegmentationImage};
 
 const WEIGHTS: &[u8] = include_bytes!("../../runtime/tests/fixtures/golden-small.policy");
 
@@ -87,6 +87,26 @@ fn every_bad_argument_gets_its_status() {
                 EgodriveStatus::Ok
             );
         }
+    }
+}
+
+#[test]
+fn an_unknown_lateral_frame_is_refused_at_init() {
+    let weights = AlignedBytes::from_slice(WEIGHTS);
+    let mut m = memory(0);
+    let mem = m.0.as_mut_ptr().cast::<c_void>();
+    let mut config = EgodriveRuntimeConfig::default();
+    // SAFETY (all calls below): pointers to live values of the stated sizes.
+    unsafe {
+        assert_eq!(egodrive_runtime_config_default(&mut config), EgodriveStatus::Ok);
+        assert_eq!(config.trajectory.lateral_frame, LateralFrame::LANE);
+        config.trajectory.lateral_frame = LateralFrame(7);
+        assert_eq!(
+            egodrive_runtime_init(mem, m.0.len(), weights.as_ptr(), weights.len(), &config),
+            EgodriveStatus::TrajectoryConfig
+        );
+        config.trajectory.lateral_frame = LateralFrame::EGO;
+        assert_eq!(egodrive_runtime_init(mem, m.0.len(), weights.as_ptr(), weights.len(), &config), EgodriveStatus::Ok);
     }
 }
 

@@ -31,8 +31,8 @@ fn cases() -> Vec<(Observation, Option<[f32; 12]>)> {
 }
 
 /// The cases file: "EGDCASE1", count u32, reserved u32, then per case the observation as
-/// laid out in C (header, ego, image), `now_ns` u64, `sampled` u32, 12 noise f32, reserved
-/// u32 — every number little-endian, every case 21,288 bytes (a multiple of 8, so each
+/// laid out in C (header, ego, lane, image), `now_ns` u64, `sampled` u32, 12 noise f32,
+/// reserved u32 — every number little-endian, every case 21,312 bytes (a multiple of 8, so each
 /// observation stays 8-byte aligned in a 16-aligned buffer).
 fn encode(cases: &[(Observation, Option<[f32; 12]>)]) -> Vec<u8> {
     let mut out = b"EGDCASE1".to_vec();
@@ -52,6 +52,11 @@ fn encode(cases: &[(Observation, Option<[f32; 12]>)]) -> Vec<u8> {
             out.extend(v.to_le_bytes());
         }
         out.extend(e.timestamp_ns.to_le_bytes());
+        let l = &obs.lane;
+        for v in [l.center_offset, l.heading, l.curvature, l.curvature_rate, l.width] {
+            out.extend(v.to_le_bytes());
+        }
+        out.extend([l.lanes_left, l.lanes_right, l.valid, l.reserved]);
         out.extend(obs.image.pixels);
         out.extend(h.timestamp_ns.to_le_bytes());
         out.extend(u32::from(noise.is_some()).to_le_bytes());
@@ -66,7 +71,7 @@ fn encode(cases: &[(Observation, Option<[f32; 12]>)]) -> Vec<u8> {
 #[test]
 fn committed_cases_are_what_the_generator_writes() {
     let bytes = encode(&cases());
-    assert_eq!(bytes.len(), 16 + 3 * 21_288);
+    assert_eq!(bytes.len(), 16 + 3 * 21_312);
     if std::env::var_os("EGODRIVE_WRITE_FIXTURES").is_some() {
         std::fs::write(CASES, &bytes).unwrap();
     }

@@ -9,6 +9,8 @@
 //! - [`speed`]: monotone-cubic and braking speed profiles;
 //! - [`spline`]: centripetal Catmull-Rom path geometry with analytic heading, curvature and
 //!   dκ/ds;
+//! - [`lane`]: the frame of the knots' lateral offsets ([`KnotFrame`]: the current lane's
+//!   centre line, from the observation's lane model, or the car's own axis);
 //! - [`trajectory`]: 12 outputs → 6 knots → 23×10 trajectory ([`expand`]);
 //! - [`safety`]: the [`SafetyCage`] and its minimum-risk manoeuvre;
 //! - [`runtime`]: [`Runtime::new`] validates once, [`Runtime::step`] never fails (and, for a
@@ -31,6 +33,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod lane;
 pub mod policy;
 pub mod runtime;
 pub mod safety;
@@ -38,7 +41,8 @@ pub mod speed;
 pub mod spline;
 pub mod trajectory;
 
+pub use lane::KnotFrame;
 pub use policy::{Forward, Policy, Scratch};
 pub use runtime::{LoadError, Mode, Runtime, RuntimeConfig, Status};
 pub use safety::{Outcome, SafetyCage};
-pub use trajectory::{Knots, Plan, expand};
+pub use trajectory::{Knots, Plan, expand, expand_in};

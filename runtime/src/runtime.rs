@@ -78,7 +78,9 @@ impl core::fmt::Display for LoadError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             LoadError::Weights(e) => write!(f, "{e}"),
-            LoadError::TrajectoryConfig => write!(f, "trajectory config has a non-finite or non-positive value"),
+            LoadError::TrajectoryConfig => {
+                write!(f, "trajectory config has a non-finite or non-positive value, or an unknown lateral frame")
+            }
             LoadError::SafetyLimits => write!(f, "safety limits have a non-finite or non-positive value"),
             LoadError::Camera => write!(f, "camera model is not usable"),
         }

@@ -4,7 +4,9 @@
 //! 2. action — finite, clamped into [−1, 1];
 //! 3. trajectory limits — speed, acceleration, jerk, curvature, lateral acceleration v²κ,
 //!    heading change; a violating plan is blended toward its smooth core, a constant-
-//!    acceleration, constant-curvature plan fitted to the same knots ([`Knots::smoothed`])
+//!    acceleration plan fitted to the same knots that, in the lane frame, shifts smoothly to
+//!    the lane offset they aim at ([`Knots::lane_smoothed`]: a noisy lane change is
+//!    executed, not erased) and otherwise holds a constant curvature ([`Knots::smoothed`])
 //!    (bisection on the share kept, bounded), and verified;
 //! 4. corridor — the car's body must stay on drivable pixels within stopping distance (its
 //!    centre and sides at the reference point, the rear axle, and its front bumper's corners,
@@ -28,6 +30,7 @@ use egodrive_shared::{
     SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
 };
 
+use crate::lane::KnotFrame;
 use crate::speed::{BrakingProfile, SpeedProfile};
 use crate::spline::Path;
 use crate::trajectory::{Knots, Plan, point_dt};
@@ -59,6 +62,8 @@ const BEND_STEP: f32 = 0.005;
 /// How much further the bent path must keep the road than the stopping distance, s of
 /// travel at the current speed.
 const BEND_LOOKAHEAD: f32 = 1.0;
+/// The limits that depend on the speed profile alone.
+const LONGITUDINAL: u32 = SafetyRule::SpeedLimit as u32 | SafetyRule::AccelLimit as u32 | SafetyRule::JerkLimit as u32;
 /// Tolerance of the limit checks for float rounding.
 const SLACK: f32 = 1e-3;
 
@@ -90,6 +95,9 @@ struct LimitRepair {
     blend: f32,
     /// The limits the plan as made violated; none when `blend` is 1.
     violated: SafetyFlags,
+    /// The frame `knots` are in: the observation's, or the ego frame where the repair fell
+    /// back to the ego-frame arc.
+    frame: KnotFrame,
 }
 
 /// How a trajectory was produced.
@@ -104,7 +112,8 @@ pub enum Outcome {
 }
 
 impl SafetyCage {
-    /// Rule 1: the observation's validity and age at `now_ns`.
+    /// Rule 1: the observation's validity and age at `now_ns` (in the lane frame, the lane
+    /// model's too: without it no knot can be placed).
     pub fn check_input(&self, obs: &Observation, now_ns: u64) -> Result<(), SafetyRule> {
         let h = &obs.header;
         if h.version != MESSAGE_VERSION
@@ -121,6 +130,9 @@ impl SafetyCage {
             && plausible(e.yaw_rate, MAX_PLAUSIBLE_YAW_RATE)
             && plausible(e.steering, MAX_PLAUSIBLE_STEERING))
         {
+            return Err(SafetyRule::InputInvalid);
+        }
+        if self.trajectory.lateral_frame == egodrive_shared::LateralFrame::LANE && !obs.lane.is_plausible() {
             return Err(SafetyRule::InputInvalid);
         }
         let max_age_ns = (self.limits.max_observation_age as f64 * 1e9) as u64;
@@ -166,42 +178,98 @@ impl SafetyCage {
         flags
     }
 
-    /// Rule 3: `knots` as a plan from `v0` within every limit. A plan that violates one is
-    /// blended toward its smooth core ([`Knots::smoothed`]) by bisection on the share kept;
-    /// an error carrying the limits the plan violated where even the core violates them (the
-    /// cage then falls back to the minimum-risk manoeuvre).
-    fn repair_limits(&self, knots: &Knots, v0: f32) -> Result<LimitRepair, SafetyFlags> {
+    /// Rule 3: `knots` (offsets in `frame`) as a plan from `v0` within every limit. A plan
+    /// that violates one is blended toward its smooth core by bisection on the share kept; an
+    /// error carrying the limits the plan violated where every core violates them (the cage
+    /// then falls back to the minimum-risk manoeuvre).
+    ///
+    /// In the ego frame the speeds and offsets are blended together toward the ego-frame arc
+    /// ([`Knots::smoothed`]). In the lane frame they are repaired one after the other: first
+    /// the speeds toward their constant-acceleration ramp, for the limits that depend on the
+    /// speed profile alone (speed, acceleration, jerk), then the offsets toward the lane
+    /// shift nearest them ([`Knots::lane_smoothed`], or the arc where that shift breaks a
+    /// limit) for the rest. Why: a speed profile the jerk limit rejects says nothing about
+    /// the lateral plan, and blending both together erased a lane change for a speed step
+    /// (issue #48); the report's blend is the share of the offsets kept.
+    fn repair_limits(&self, knots: &Knots, v0: f32, frame: &KnotFrame) -> Result<LimitRepair, SafetyFlags> {
         let cfg = &self.trajectory;
-        let plan = Plan::from_knots(knots, v0, cfg);
+        let plan = Plan::from_knots(knots, v0, frame, cfg);
         let trajectory = plan.sample();
         let violated = self.limit_violations(&trajectory, v0);
         if violated.is_empty() {
-            return Ok(LimitRepair { knots: *knots, plan, trajectory, blend: 1.0, violated });
+            return Ok(LimitRepair { knots: *knots, plan, trajectory, blend: 1.0, violated, frame: *frame });
         }
-        let reference = knots.smoothed(v0, &self.limits, cfg);
-        let candidate = |lambda: f32| {
-            let k = knots.blend(&reference, lambda);
-            let p = Plan::from_knots(&k, v0, cfg);
+        let build = |k: Knots| {
+            let p = Plan::from_knots(&k, v0, frame, cfg);
             let t = p.sample();
             (k, p, t)
         };
-        let (k0, p0, t0) = candidate(0.0);
-        if !self.limit_violations(&t0, v0).is_empty() {
-            return Err(violated);
+        let ok = |t: &Trajectory, mask: u32| self.limit_violations(t, v0).0 & mask == 0;
+        if let KnotFrame::Ego = frame {
+            let reference = knots.smoothed(v0, frame, &self.limits, cfg);
+            let blended = |lambda: f32| build(knots.blend(&reference, lambda));
+            return self.bisect(blended, |t| ok(t, u32::MAX), violated, *frame).ok_or(violated);
         }
-        let mut best = LimitRepair { knots: k0, plan: p0, trajectory: t0, blend: 0.0, violated };
+        // Stage 1: the speed profile alone.
+        let mut kept = *knots;
+        if violated.0 & LONGITUDINAL != 0 {
+            let ramp = knots.smoothed(v0, frame, &self.limits, cfg);
+            let blended = |lambda: f32| build(knots.blend_speed(&ramp, lambda));
+            kept = self.bisect(blended, |t| ok(t, LONGITUDINAL), violated, *frame).ok_or(violated)?.knots;
+        }
+        let (k1, p1, t1) = build(kept);
+        if ok(&t1, u32::MAX) {
+            return Ok(LimitRepair { knots: k1, plan: p1, trajectory: t1, blend: 1.0, violated, frame: *frame });
+        }
+        // Stage 2: the offsets, at those speeds, toward the lane shift nearest them.
+        let shift = kept.lane_smoothed(v0, frame, &self.limits, cfg);
+        let blended = |lambda: f32| build(kept.blend_lateral(&shift, lambda));
+        if let Some(repair) = self.bisect(blended, |t| ok(t, u32::MAX), violated, *frame) {
+            return Ok(repair);
+        }
+        // Where no shift keeps the limits (a slow car turned across its lane, say), the knots
+        // as the ego frame places them, toward the ego-frame arc, as the ego frame repairs.
+        let along = Plan::knot_distances(&kept, v0, cfg);
+        let mut ego = kept;
+        for (lateral, s) in ego.lateral.iter_mut().zip(along) {
+            *lateral = frame.to_ego(s, *lateral)[1];
+        }
+        let arc = ego.smoothed(v0, &KnotFrame::Ego, &self.limits, cfg);
+        let build_ego = |k: Knots| {
+            let p = Plan::from_knots(&k, v0, &KnotFrame::Ego, cfg);
+            let t = p.sample();
+            (k, p, t)
+        };
+        let blended = |lambda: f32| build_ego(ego.blend_lateral(&arc, lambda));
+        self.bisect(blended, |t| ok(t, u32::MAX), violated, KnotFrame::Ego).ok_or(violated)
+    }
+
+    /// The largest share λ ∈ [0, 1] (by [`REPAIR_STEPS`] bisection steps) whose `candidate`
+    /// `passes`, as a repair of a plan that violated `violated`; `None` when λ = 0 fails too.
+    fn bisect(
+        &self,
+        candidate: impl Fn(f32) -> (Knots, Plan, Trajectory),
+        passes: impl Fn(&Trajectory) -> bool,
+        violated: SafetyFlags,
+        frame: KnotFrame,
+    ) -> Option<LimitRepair> {
+        let (k0, p0, t0) = candidate(0.0);
+        if !passes(&t0) {
+            return None;
+        }
+        let mut best = LimitRepair { knots: k0, plan: p0, trajectory: t0, blend: 0.0, violated, frame };
         let (mut lo, mut hi) = (0.0f32, 1.0f32);
         for _ in 0..REPAIR_STEPS {
             let mid = 0.5 * (lo + hi);
             let (k, p, t) = candidate(mid);
-            if self.limit_violations(&t, v0).is_empty() {
+            if passes(&t) {
                 lo = mid;
-                best = LimitRepair { knots: k, plan: p, trajectory: t, blend: mid, violated };
+                best = LimitRepair { knots: k, plan: p, trajectory: t, blend: mid, violated, frame };
             } else {
                 hi = mid;
             }
         }
-        Ok(best)
+        Some(best)
     }
 
     /// Rule 6: a controlled stop along the arc the car is on, at the MRM deceleration.
@@ -242,7 +310,8 @@ impl SafetyCage {
         let v0 = obs.ego.speed.max(0.0);
         let cfg = &self.trajectory;
         let knots = Knots::from_action(&clamped, cfg);
-        let repair = match self.repair_limits(&knots, v0) {
+        let frame = KnotFrame::new(cfg.lateral_frame, &obs.lane);
+        let repair = match self.repair_limits(&knots, v0, &frame) {
             Ok(repair) => repair,
             Err(violated) => {
                 report.flags.0 |= violated.0;
@@ -251,10 +320,10 @@ impl SafetyCage {
         };
         report.flags.0 |= repair.violated.0;
         report.blend = repair.blend;
-        let LimitRepair { knots: kept, mut plan, trajectory: mut traj, .. } = repair;
+        let LimitRepair { knots: kept, mut plan, trajectory: mut traj, frame: kept_frame, .. } = repair;
         let mut stop = self.stop_point(&traj, &obs.image, v0, obs.ego.accel);
         if let Some((_, SafetyRule::Corridor)) = stop
-            && let Some((p, t, s)) = self.bend_into_corridor(&kept, &traj, obs)
+            && let Some((p, t, s)) = self.bend_into_corridor(&kept, &traj, obs, &kept_frame)
         {
             // The corridor rule acted by steering; a stop it still needs (an obstacle on the
             // bent path, or the edge where no bend keeps the road) follows below.
@@ -309,6 +378,7 @@ impl SafetyCage {
         knots: &Knots,
         unbent: &Trajectory,
         obs: &Observation,
+        frame: &KnotFrame,
     ) -> Option<(Plan, Trajectory, Option<Stop>)> {
         let (v0, a0, cfg) = (obs.ego.speed.max(0.0), obs.ego.accel, &self.trajectory);
         let along = Plan::knot_distances(knots, v0, cfg);
@@ -326,7 +396,7 @@ impl SafetyCage {
                 for (lateral, x) in bent.lateral.iter_mut().zip(along) {
                     *lateral += 0.5 * kappa * x * x;
                 }
-                let plan = Plan::from_knots(&bent, v0, cfg);
+                let plan = Plan::from_knots(&bent, v0, frame, cfg);
                 let traj = plan.sample();
                 if !self.limit_violations(&traj, v0).is_empty() {
                     continue;

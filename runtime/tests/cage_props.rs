@@ -173,9 +173,10 @@ fn stale_observation_gives_the_mrm_and_a_controlled_stop() {
     assert_eq!(rt.step(&obs, Mode::Deterministic, NOW, &mut cmd), Status::MinimumRisk);
     assert!(cmd.safety.flags.contains(SafetyRule::InputStale));
     let last = cmd.trajectory.points[22];
-    // 15 m/s at 3 m/s² after a jerk-limited ramp: still rolling at 3 s, well below 15.
-    assert!(last.speed < 7.0 && last.speed >= 0.0, "{last:?}");
-    assert!(cmd.trajectory.points.iter().all(|p| p.accel >= -3.0 - 1e-4 && p.jerk.abs() <= 10.0 + 1e-4));
+    // 15 m/s at 3 m/s² after a ramp at the 3.6 m/s³ jerk limit (0.83 s, 1.25 m/s): 7.25 m/s at
+    // 3 s, still rolling, and within the car controller's ranges (jerk ±4, accel ≥ −4.5).
+    assert!(last.speed < 7.5 && last.speed >= 0.0, "{last:?}");
+    assert!(cmd.trajectory.points.iter().all(|p| p.accel >= -3.0 - 1e-4 && p.jerk.abs() <= 3.6 + 1e-4));
 }
 
 #[test]

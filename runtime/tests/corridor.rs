@@ -11,12 +11,23 @@ use egodrive_shared::{
 
 const SPEED: f32 = 6.0;
 
-fn cage() -> SafetyCage {
-    SafetyCage {
-        limits: SafetyLimits::default(),
-        camera: CameraModel::default(),
-        trajectory: TrajectoryConfig::default(),
+/// Limits of a vehicle with wider ranges than the default's (those the runtime had before its
+/// defaults moved inside the simulator's controller): the scenes below were sized for them.
+fn limits() -> SafetyLimits {
+    SafetyLimits {
+        max_decel: 6.0,
+        max_jerk: 12.0,
+        max_curvature: 0.25,
+        max_curvature_rate: 0.03,
+        max_lateral_accel: 5.0,
+        brake_jerk: 10.0,
+        ..SafetyLimits::default()
     }
+}
+
+/// The cage with ego-frame knots: these scenes put the road where no lane model says it is.
+fn cage() -> SafetyCage {
+    SafetyCage { limits: limits(), camera: CameraModel::default(), trajectory: TrajectoryConfig::ego_frame() }
 }
 
 /// A frame of road between `right(x)` and `right(x) + 8` m (y to the left), terrain around.
@@ -41,7 +52,7 @@ fn observe(image: SegmentationImage) -> Observation {
 
 /// Straight ahead at a steady `SPEED`.
 fn straight() -> [f32; ACTION_DIM] {
-    let speed = 2.0 * SPEED / TrajectoryConfig::default().speed_range - 1.0;
+    let speed = 2.0 * SPEED / TrajectoryConfig::ego_frame().speed_range - 1.0;
     core::array::from_fn(|i| if i % 2 == 0 { 0.0 } else { speed })
 }
 
@@ -64,7 +75,7 @@ fn a_path_off_the_road_is_bent_back_onto_it_without_braking() {
     assert!(report.flags.contains(SafetyRule::Corridor), "flags {:b}", report.flags.0);
     assert_eq!(report.stop_distance, 0.0, "bent, not braked");
     assert!(cage().limit_violations(&traj, SPEED).is_empty());
-    let half_width = SafetyLimits::default().half_width;
+    let half_width = limits().half_width;
     for p in traj.points.iter().filter(|p| p.arc_length < 15.0) {
         assert!(p.y > edge_ahead(p.x) + half_width, "{:.1} m ahead, {:+.2} m: off the road", p.x, p.y);
     }
@@ -107,7 +118,7 @@ fn where_no_bend_keeps_the_road_the_car_brakes_turning_away_from_the_edge() {
 
 /// `SPEED`'s action at another steady speed.
 fn steady(speed: f32) -> [f32; ACTION_DIM] {
-    let knot = 2.0 * speed / TrajectoryConfig::default().speed_range - 1.0;
+    let knot = 2.0 * speed / TrajectoryConfig::ego_frame().speed_range - 1.0;
     core::array::from_fn(|i| if i % 2 == 0 { 0.0 } else { knot })
 }
 

@@ -4,7 +4,7 @@
 mod support;
 
 use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
-use egodrive_shared::{CameraModel, Command, NetworkShape};
+use egodrive_shared::{CameraModel, Command, NetworkShape, TrajectoryConfig};
 use support::*;
 
 const FIXTURE: &[u8] = include_bytes!("fixtures/golden-small.policy");
@@ -119,14 +119,50 @@ fn paper_network_gives_the_golden_hashes() {
 }
 
 /// Hashes of the ego-input network's commands at 4 and 10 m/s.
-const GOLDEN_EGO: [u64; 2] = [0x204e2bf28858bff9, 0xaae81b863c3c1477];
-/// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else.
-const GOLDEN_SMALL: [u64; 3] = [0x3fba9e2f5c2726c5, 0x38accee8c158fcfb, 0x6e566cdb658fffc1];
+const GOLDEN_EGO: [u64; 2] = [0x3c5032ab94d1c475, 0xad608386ca33281c];
+/// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else. Re-pinned
+/// on 2026-12-25 for issue #48: the observation carries a lane model (message version 2), the
+/// knots are lane-relative by default (lateral range 4.5 m), the lane frame repairs speeds and
+/// offsets one after the other, and the default safety limits moved inside the car
+/// controller's ranges (jerk 3.6, curvature 0.18, v²κ 3.6); every hash below changed with it.
+const GOLDEN_SMALL: [u64; 3] = [0x0780f968d27c2139, 0xcfac1fb1a90561f8, 0x388d5005b75d514a];
 /// The same for the version-2 file of the same weights, pinned before version 3 (plans).
-const GOLDEN_SMALL_V2: [u64; 3] = [0x559a1d8b415e1551, 0xf3562230add8ed9b, 0x6431b44638c37015];
+const GOLDEN_SMALL_V2: [u64; 3] = [0xb5a657f9931b956d, 0x1a0f6879e00125ec, 0x7ef51d2e46f10962];
 /// The same for the version-1 file of the same weights, pinned before version 2.
-const GOLDEN_SMALL_V1: [u64; 3] = [0x324ec8659fae0408, 0x433bc76a59aacef2, 0x153a6f67b6abaff4];
+const GOLDEN_SMALL_V1: [u64; 3] = [0xdc84131ac2e0348c, 0x7849a38d7ad2b4ed, 0x8ec2725501b1ac2b];
 /// (Every golden hash includes the policy id, the file's CRC, which format version 3 changed.)
 /// CRC of the generated paper-size weight file, and the hashes of its commands (the second
 /// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0xe8cf6c63f670ad92, 0x344f5beaf86e9a25]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0x1e3a4a0dbcc6bba7, 0x384c924a02e73bb8]);
+
+/// The lane frame with a lane model that is not the default (the car 0.6 m right of the centre
+/// of a lane bending left, heading 0.05 rad off it), and the ego frame of older policies: both
+/// give fixed bits too.
+#[test]
+fn the_lane_and_ego_frames_give_the_golden_hashes() {
+    let weights = egodrive_shared::weights::AlignedBytes::from_slice(FIXTURE);
+    let lane = egodrive_shared::LaneModel {
+        center_offset: 0.6,
+        heading: 0.05,
+        curvature: 0.01,
+        curvature_rate: 0.0002,
+        ..egodrive_shared::LaneModel::centred(3.5)
+    };
+    let obs = observation(road_scene(&CameraModel::default(), None), 9.0).with_lane(lane);
+    let hashes = [
+        RuntimeConfig::default(),
+        RuntimeConfig { trajectory: TrajectoryConfig::ego_frame(), ..RuntimeConfig::default() },
+    ]
+    .map(|config| {
+        let mut rt = Runtime::new(&weights, config).expect("fixture loads");
+        let mut cmd = Command::default();
+        rt.step(&obs, Mode::Sampled(noise()), obs.header.timestamp_ns, &mut cmd);
+        command_hash(&cmd)
+    });
+    println!("frame hashes: {hashes:#018x?}");
+    assert_ne!(hashes[0], hashes[1], "the frame changes the plan");
+    assert_eq!(hashes, GOLDEN_FRAMES);
+}
+
+/// Hashes of [`the_lane_and_ego_frames_give_the_golden_hashes`]: lane frame, ego frame.
+const GOLDEN_FRAMES: [u64; 2] = [0x683dc85b790c725e, 0x8c756aa9414c3791];

@@ -18,7 +18,7 @@ const CHANGE: [f32; KNOTS] = [0.3, 1.1, 2.2, 3.0, 3.4, 3.5];
 
 /// Knots at a steady `SPEED` with the given lateral offsets, as network outputs.
 fn knots(lateral: [f32; KNOTS]) -> [f32; ACTION_DIM] {
-    let cfg = TrajectoryConfig::default();
+    let cfg = TrajectoryConfig::ego_frame();
     let speed = 2.0 * SPEED / cfg.speed_range - 1.0;
     core::array::from_fn(|i| if i % 2 == 0 { lateral[i / 2] / cfg.lateral_range } else { speed })
 }
@@ -66,7 +66,20 @@ fn barricade(at: f32, lanes: (f32, f32)) -> SegmentationImage {
 }
 
 fn step(weights: &AlignedBytes, image: SegmentationImage, mode: Mode) -> (Command, Status) {
-    let mut rt = Runtime::new(weights, RuntimeConfig::default()).expect("the network loads");
+    // Ego-frame knots, as the three-plan networks were trained with, and the wider limits the
+    // lane change of these scenes was sized for (before the defaults moved inside the car
+    // controller's ranges).
+    let limits = egodrive_shared::SafetyLimits {
+        max_decel: 6.0,
+        max_jerk: 12.0,
+        max_curvature: 0.25,
+        max_curvature_rate: 0.03,
+        max_lateral_accel: 5.0,
+        brake_jerk: 10.0,
+        ..Default::default()
+    };
+    let config = RuntimeConfig { trajectory: TrajectoryConfig::ego_frame(), limits, ..RuntimeConfig::default() };
+    let mut rt = Runtime::new(weights, config).expect("the network loads");
     let mut cmd = Command::default();
     let status = rt.step(&observation(image, SPEED), mode, 1_000_000_000, &mut cmd);
     (cmd, status)

@@ -43,7 +43,7 @@ proptest! {
         v[1..].copy_from_slice(&knots.speed);
         let speed = egodrive_runtime::speed::MonotoneSpeed::new(cfg.knot_dt, v);
         prop_assume!((0..KNOTS).all(|k| knots.lateral[k].abs() <= speed.distance_at_knot(k + 1)));
-        let plan = Plan::from_knots(&knots, v0, &cfg);
+        let plan = Plan::from_knots(&knots, v0, &egodrive_runtime::KnotFrame::Ego, &cfg);
         let egodrive_runtime::spline::Path::Spline(path) = plan.path else { panic!("spline expected") };
         prop_assert_eq!(path.segment_count(), KNOTS);
         let mut poly = vec![];
@@ -120,7 +120,7 @@ proptest! {
     fn speed_never_overshoots_the_knots(action in action_strategy(-1.0), v0 in 0.0f32..25.0) {
         let cfg = TrajectoryConfig::default();
         let knots = Knots::from_action(&action, &cfg);
-        let traj = Plan::from_knots(&knots, v0, &cfg).sample();
+        let traj = Plan::from_knots(&knots, v0, &egodrive_runtime::KnotFrame::Ego, &cfg).sample();
         let v: Vec<f32> = std::iter::once(v0).chain(knots.speed).collect();
         for p in &traj.points {
             let k = ((p.time / cfg.knot_dt) as usize).min(KNOTS - 1);

@@ -6,6 +6,62 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The frame of the knots' lateral offsets (DESIGN §3). A `u32` underneath, not a Rust enum:
+/// the C interface passes it in a struct, and a value C writes that no variant has must be a
+/// refused config, not undefined behaviour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(transparent)]
+pub struct LateralFrame(pub u32);
+
+impl LateralFrame {
+    /// Offsets from the ego car's own axis (the frame of policies trained before 2026-12-25:
+    /// following a bend takes large outputs).
+    pub const EGO: LateralFrame = LateralFrame(0);
+    /// Offsets from the current lane's centre line, along the lane ([`crate::LaneModel`]):
+    /// all zeros follows the lane, a held offset of one lane width changes lanes.
+    pub const LANE: LateralFrame = LateralFrame(1);
+
+    /// Whether this is one of the frames above.
+    pub const fn is_known(self) -> bool {
+        self.0 == Self::EGO.0 || self.0 == Self::LANE.0
+    }
+
+    /// Its name in config files.
+    pub const fn name(self) -> &'static str {
+        match self.0 {
+            0 => "ego",
+            1 => "lane",
+            _ => "unknown",
+        }
+    }
+}
+
+impl Serialize for LateralFrame {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for LateralFrame {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Name;
+        impl serde::de::Visitor<'_> for Name {
+            type Value = LateralFrame;
+            fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str("\"lane\" or \"ego\"")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<LateralFrame, E> {
+                match v {
+                    "lane" => Ok(LateralFrame::LANE),
+                    "ego" => Ok(LateralFrame::EGO),
+                    other => Err(E::unknown_variant(other, &["lane", "ego"])),
+                }
+            }
+        }
+        deserializer.deserialize_str(Name)
+    }
+}
+
 /// How the 12 network outputs become knots (DESIGN §3). `#[repr(C)]`: the C interface
 /// (`runtime-c`) takes it as it is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -14,24 +70,33 @@ use serde::{Deserialize, Serialize};
 pub struct TrajectoryConfig {
     /// Time between knots, s. Knot k sits at k·knot_dt; default 0.5 (horizon 3 s).
     pub knot_dt: f32,
-    /// Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left. Default 12:
-    /// in the ego frame a 100 m-radius turn bends the lane centre ≈ 8 m aside within a 3 s
-    /// horizon at 13 m/s, so 1.5 lanes (5.25 m) would force the car to crawl through turns.
+    /// Lateral range: an output of ±1 puts the knot ±`lateral_range` m to the left of the
+    /// frame's axis. Default 4.5 in the lane frame: one lane (3.5 m) and a metre to spare. In
+    /// the ego frame policies used 12: there a 100 m-radius turn bends the lane centre ≈ 8 m
+    /// aside within a 3 s horizon at 13 m/s.
     pub lateral_range: f32,
     /// Speed range: an output in [−1, 1] maps to [0, `speed_range`] m/s. Default 20.
     pub speed_range: f32,
+    /// The frame of the lateral offsets. Default [`LateralFrame::LANE`].
+    pub lateral_frame: LateralFrame,
 }
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
-        Self { knot_dt: 0.5, lateral_range: 12.0, speed_range: 20.0 }
+        Self { knot_dt: 0.5, lateral_range: 4.5, speed_range: 20.0, lateral_frame: LateralFrame::LANE }
     }
 }
 
 impl TrajectoryConfig {
-    /// Whether every value is finite and positive.
+    /// The config of policies whose knots are in the ego frame (trained before 2026-12-25).
+    pub const fn ego_frame() -> Self {
+        Self { knot_dt: 0.5, lateral_range: 12.0, speed_range: 20.0, lateral_frame: LateralFrame::EGO }
+    }
+
+    /// Whether every value is finite and positive, and the frame is known.
     pub fn is_valid(&self) -> bool {
         [self.knot_dt, self.lateral_range, self.speed_range].iter().all(|v| v.is_finite() && *v > 0.0)
+            && self.lateral_frame.is_known()
     }
 }
 
@@ -47,15 +112,15 @@ pub struct SafetyLimits {
     pub max_speed: f32,
     /// Highest acceleration, m/s². Default 3.0.
     pub max_accel: f32,
-    /// Hardest planned braking, m/s² (positive). Default 6.0.
+    /// Hardest planned braking, m/s² (positive). Default 4.05.
     pub max_decel: f32,
-    /// Largest |jerk|, m/s³. Default 12.
+    /// Largest |jerk|, m/s³. Default 3.6.
     pub max_jerk: f32,
-    /// Largest |curvature|, 1/m. Default 0.25.
+    /// Largest |curvature|, 1/m. Default 0.18.
     pub max_curvature: f32,
-    /// Largest |dκ/ds|, 1/m². Default 0.03.
+    /// Largest |dκ/ds|, 1/m². Default 0.018.
     pub max_curvature_rate: f32,
-    /// Largest lateral acceleration v²|κ|, m/s². Default 5.0.
+    /// Largest lateral acceleration v²|κ|, m/s². Default 3.6.
     pub max_lateral_accel: f32,
     /// Largest heading change over the horizon, rad. Default 1.2.
     pub max_heading_change: f32,
@@ -63,7 +128,7 @@ pub struct SafetyLimits {
     pub mrm_decel: f32,
     /// Comfortable deceleration used for stopping distances, m/s². Default 3.5.
     pub comfort_decel: f32,
-    /// Jerk of braking ramps, m/s³. Default 10.
+    /// Jerk of braking ramps, m/s³. Default 3.6.
     pub brake_jerk: f32,
     /// Margin kept before a stop point, m. Default 2.0.
     pub stop_margin: f32,
@@ -76,20 +141,24 @@ pub struct SafetyLimits {
 }
 
 impl Default for SafetyLimits {
+    /// Limits 10 % inside the default car controller's ranges (DESIGN §5: accel [−4.5, 4] m/s²,
+    /// jerk ±4 m/s³, curvature 0.2 1/m, dκ/ds 0.02 1/m², lateral accel 4 m/s²), so every
+    /// command the runtime emits, the minimum-risk manoeuvre included, is one that controller
+    /// accepts.
     fn default() -> Self {
         Self {
             max_observation_age: 0.25,
             max_speed: 22.0,
             max_accel: 3.0,
-            max_decel: 6.0,
-            max_jerk: 12.0,
-            max_curvature: 0.25,
-            max_curvature_rate: 0.03,
-            max_lateral_accel: 5.0,
+            max_decel: 4.05,
+            max_jerk: 3.6,
+            max_curvature: 0.18,
+            max_curvature_rate: 0.018,
+            max_lateral_accel: 3.6,
             max_heading_change: 1.2,
             mrm_decel: 3.0,
             comfort_decel: 3.5,
-            brake_jerk: 10.0,
+            brake_jerk: 3.6,
             stop_margin: 2.0,
             min_ttc: 2.0,
             half_width: 0.9,

@@ -38,10 +38,10 @@ pub mod palette;
 pub mod weights;
 
 pub use camera::CameraModel;
-pub use config::{SafetyLimits, TrajectoryConfig};
+pub use config::{LateralFrame, SafetyLimits, TrajectoryConfig};
 pub use messages::{
-    Command, CommandHeader, EgoState, MESSAGE_VERSION, Observation, ObservationHeader, PolicyOutput, SafetyFlags,
-    SafetyReport, SafetyRule, SegmentationImage, Trajectory, TrajectoryPoint,
+    Command, CommandHeader, EgoState, LaneModel, MESSAGE_VERSION, Observation, ObservationHeader, PolicyOutput,
+    SafetyFlags, SafetyReport, SafetyRule, SegmentationImage, Trajectory, TrajectoryPoint,
 };
 pub use network::{NetworkShape, TensorKind};
 pub use palette::Class;

@@ -10,8 +10,9 @@ use crate::dims::{
 };
 use crate::palette::Class;
 
-/// Version of the message layout below; bumped on any layout change.
-pub const MESSAGE_VERSION: u32 = 1;
+/// Version of the message layout below; bumped on any layout change. Version 2 added the
+/// [`LaneModel`] to the [`Observation`].
+pub const MESSAGE_VERSION: u32 = 2;
 
 /// Identity and timing of one observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +50,98 @@ pub struct EgoState {
     pub steering: f32,
     /// Time this state was measured, nanoseconds on the same clock as the header.
     pub timestamp_ns: u64,
+}
+
+/// The current lane as a production front camera reports it (a Mobileye-style lane model):
+/// the lane centre's lateral position as a cubic in the distance ahead, in the ego frame,
+/// y(x) = c0 + c1·x + c2·x² + c3·x³ with c0 = `center_offset`, c1 = `heading`,
+/// c2 = `curvature`/2, c3 = `curvature_rate`/6.
+///
+/// Why an input of its own: the policy's knots are offsets from this lane's centre
+/// (DESIGN §3), so all zeros follows the lane and a held offset of one lane width changes
+/// lanes, whatever the road's bend. The "current" lane is the one whose centre is nearest to
+/// the rear axle; it changes as the car crosses a lane line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct LaneModel {
+    /// Lateral position of the lane centre at the rear axle, m (positive: the centre is to
+    /// the left, so the car is right of it).
+    pub center_offset: f32,
+    /// Slope dy/dx of the lane centre at the rear axle: the tangent of the lane's heading
+    /// relative to the car's (positive: the lane turns away to the left of the car's heading).
+    pub heading: f32,
+    /// Curvature of the lane centre, 1/m (positive turns left).
+    pub curvature: f32,
+    /// Derivative of the curvature along the lane, 1/m².
+    pub curvature_rate: f32,
+    /// Width of the lane, m.
+    pub width: f32,
+    /// Lanes to the left of the current one.
+    pub lanes_left: u8,
+    /// Lanes to the right of the current one.
+    pub lanes_right: u8,
+    /// 1 when the lane was measured, 0 when no lane is seen (the runtime then cannot place
+    /// lane-relative knots and stops the car).
+    pub valid: u8,
+    /// Zero.
+    pub reserved: u8,
+}
+
+impl LaneModel {
+    /// Largest plausible |centre offset|, m.
+    pub const MAX_OFFSET: f32 = 10.0;
+    /// Largest plausible |heading| slope.
+    pub const MAX_HEADING: f32 = 1.0;
+    /// Largest plausible |curvature|, 1/m.
+    pub const MAX_CURVATURE: f32 = 0.5;
+    /// Largest plausible |curvature rate|, 1/m².
+    pub const MAX_CURVATURE_RATE: f32 = 0.05;
+    /// Plausible lane widths, m.
+    pub const WIDTH_RANGE: (f32, f32) = (2.0, 6.0);
+
+    /// A straight lane of `width` m, the car on its centre line and aligned with it.
+    pub const fn centred(width: f32) -> Self {
+        Self {
+            center_offset: 0.0,
+            heading: 0.0,
+            curvature: 0.0,
+            curvature_rate: 0.0,
+            width,
+            lanes_left: 0,
+            lanes_right: 0,
+            valid: 1,
+            reserved: 0,
+        }
+    }
+
+    /// Whether the model is measured, finite and plausible.
+    pub fn is_plausible(&self) -> bool {
+        let within = |v: f32, max: f32| v.is_finite() && v <= max && v >= -max;
+        self.valid == 1
+            && within(self.center_offset, Self::MAX_OFFSET)
+            && within(self.heading, Self::MAX_HEADING)
+            && within(self.curvature, Self::MAX_CURVATURE)
+            && within(self.curvature_rate, Self::MAX_CURVATURE_RATE)
+            && self.width >= Self::WIDTH_RANGE.0
+            && self.width <= Self::WIDTH_RANGE.1
+    }
+
+    /// The lane centre's lateral position x m ahead, ego frame, m.
+    pub fn center_at(&self, x: f32) -> f32 {
+        self.center_offset + x * (self.heading + x * (0.5 * self.curvature + x * self.curvature_rate / 6.0))
+    }
+
+    /// The lane centre's slope dy/dx x m ahead.
+    pub fn slope_at(&self, x: f32) -> f32 {
+        self.heading + x * (self.curvature + 0.5 * x * self.curvature_rate)
+    }
+}
+
+impl Default for LaneModel {
+    /// A centred, straight 3.5 m lane.
+    fn default() -> Self {
+        Self::centred(3.5)
+    }
 }
 
 /// An 84×84×3 semantic-segmentation frame, HWC, one palette colour per pixel.
@@ -134,12 +227,15 @@ pub struct Observation {
     pub header: ObservationHeader,
     /// Vehicle state.
     pub ego: EgoState,
+    /// The current lane, from the front camera's lane model.
+    pub lane: LaneModel,
     /// Camera frame.
     pub image: SegmentationImage,
 }
 
 impl Observation {
-    /// A well-formed observation of `image` at `timestamp_ns`.
+    /// A well-formed observation of `image` at `timestamp_ns`, on the centre line of a
+    /// straight lane ([`LaneModel::default`]; see [`Observation::with_lane`]).
     pub fn new(agent: u32, sequence: u64, timestamp_ns: u64, ego: EgoState, image: SegmentationImage) -> Self {
         Self {
             header: ObservationHeader {
@@ -153,8 +249,15 @@ impl Observation {
                 reserved: 0,
             },
             ego,
+            lane: LaneModel::default(),
             image,
         }
+    }
+
+    /// The same observation with lane model `lane`.
+    pub fn with_lane(mut self, lane: LaneModel) -> Self {
+        self.lane = lane;
+        self
     }
 }
 

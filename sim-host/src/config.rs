@@ -69,6 +69,8 @@ pub struct SimConfig {
     /// How actions become trajectories, for the drivers that expand actions (the random
     /// driver, the baseline, the policy driver); the trainer's runtime should use the same.
     pub trajectory: TrajectoryConfig,
+    /// Errors of the front camera's lane model ([`crate::lane`]).
+    pub lane_noise: LaneNoise,
 }
 
 impl Default for SimConfig {
@@ -91,6 +93,7 @@ impl Default for SimConfig {
             reward: RewardWeights::default(),
             camera: CameraModel::default(),
             trajectory: TrajectoryConfig::default(),
+            lane_noise: LaneNoise::default(),
         }
     }
 }
@@ -343,39 +346,94 @@ impl Default for TrackingGains {
     }
 }
 
+/// Errors of the front camera's lane model ([`crate::lane`]), standard deviations.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LaneNoise {
+    /// Per-frame noise on the centre offset, m. Default 0.05.
+    pub offset: f32,
+    /// Per-frame noise on the heading slope. Default 0.003.
+    pub heading: f32,
+    /// Per-frame noise on the curvature, 1/m. Default 0.0002.
+    pub curvature: f32,
+    /// Per-episode bias of the centre offset, m. Default 0.05.
+    pub offset_bias: f32,
+    /// Per-episode bias of the heading slope. Default 0.002.
+    pub heading_bias: f32,
+}
+
+impl Default for LaneNoise {
+    fn default() -> Self {
+        Self { offset: 0.05, heading: 0.003, curvature: 0.0002, offset_bias: 0.05, heading_bias: 0.002 }
+    }
+}
+
+impl LaneNoise {
+    /// No errors: the lane model is the truth.
+    pub const NONE: LaneNoise =
+        LaneNoise { offset: 0.0, heading: 0.0, curvature: 0.0, offset_bias: 0.0, heading_bias: 0.0 };
+
+    /// The standard deviations with their keys (for config checks).
+    pub fn values(&self) -> [(&'static str, f32); 5] {
+        [
+            ("lane_noise.offset", self.offset),
+            ("lane_noise.heading", self.heading),
+            ("lane_noise.curvature", self.curvature),
+            ("lane_noise.offset_bias", self.offset_bias),
+            ("lane_noise.heading_bias", self.heading_bias),
+        ]
+    }
+}
+
 /// Weights of the reward terms (DESIGN §5); see [`crate::reward`] for each term.
+///
+/// Why these: progress in lane, safely and smoothly, is what pays. Progress (0.1) and
+/// placement (0.05, paid per metre with the plan on the pavement) make 0.15 a metre, so a lap
+/// of 1,228 m earns about 180 and a car at rest 0. A collision or an exit from the road (20)
+/// costs what 133 m of driving earns and ends the episode, forgoing what the rest of it would
+/// have earned: risking a pass pays only when it usually succeeds. Acceptance pays nothing (it
+/// is expected, and paying it paid standing still); a rejected plan costs 0.1. The cage's
+/// interventions (0.1 per plan it had to replace: as much as 0.7 m of driving earns) keep
+/// random plans, which the cage turns into driving, below standing still; deviation (0.01 at half a lane) and comfort (0.05 at D = 10) are small enough that a
+/// lane change, which is more than half a lane off a centre for about a second, costs what
+/// a metre of progress earns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardWeights {
-    /// Reward when the controller accepts the trajectory, per decision. Default 0.05.
+    /// Reward when the controller accepts the trajectory, per decision. Default 0.
     pub accepted: f32,
-    /// Penalty when the controller rejects the trajectory, per decision. Default 0.5.
+    /// Penalty when the controller rejects the trajectory, per decision. Default 0.1.
     pub rejected: f32,
-    /// Reward for the share of trajectory points inside the lane corridor, per decision. Default 0.05.
+    /// Reward per metre of progress, times the share of trajectory points inside the lane
+    /// corridor. Default 0.05.
     pub placement: f32,
-    /// Penalty on collision (terminal). Default 10.
+    /// Penalty on collision (terminal). Default 20.
     pub collision: f32,
-    /// Penalty on reaching non-drivable surface (terminal). Default 10.
+    /// Penalty on reaching non-drivable surface (terminal). Default 20.
     pub off_road: f32,
     /// Reward per metre of progress along the lane centre. Default 0.1.
     pub progress: f32,
-    /// Penalty per decision at half a lane of deviation from the nearest lane centre. Default 0.05.
+    /// Penalty per decision at half a lane of deviation from the nearest lane centre. Default 0.01.
     pub deviation: f32,
-    /// Penalty per decision at the worst disturbance rating (D = 10), scaled by D/10. Default 0.2.
+    /// Penalty per decision at the worst disturbance rating (D = 10), scaled by D/10. Default 0.05.
     pub comfort: f32,
+    /// Penalty per decision per unit of what the safety cage changed of the plan
+    /// ([`crate::reward::cage_change`]). Default 0.1.
+    pub intervention: f32,
 }
 
 impl Default for RewardWeights {
     fn default() -> Self {
         Self {
-            accepted: 0.05,
-            rejected: 0.5,
+            accepted: 0.0,
+            rejected: 0.1,
             placement: 0.05,
-            collision: 10.0,
-            off_road: 10.0,
+            collision: 20.0,
+            off_road: 20.0,
             progress: 0.1,
-            deviation: 0.05,
-            comfort: 0.2,
+            deviation: 0.01,
+            comfort: 0.05,
+            intervention: 0.1,
         }
     }
 }
@@ -474,6 +532,16 @@ impl SimConfig {
         positive("trajectory.knot_dt", t.knot_dt)?;
         positive("trajectory.lateral_range", t.lateral_range)?;
         positive("trajectory.speed_range", t.speed_range)?;
+        if !t.lateral_frame.is_known() {
+            return Err(ConfigError {
+                key: "trajectory.lateral_frame",
+                value: t.lateral_frame.0 as f64,
+                rule: Rule::OutOfRange { lo: 0.0, hi: 1.0 },
+            });
+        }
+        for (key, value) in self.lane_noise.values() {
+            within(key, value, 0.0, 1.0)?;
+        }
         Ok(())
     }
 
@@ -566,6 +634,7 @@ impl SimConfig {
         non_negative("reward.progress", r.progress)?;
         non_negative("reward.deviation", r.deviation)?;
         non_negative("reward.comfort", r.comfort)?;
+        non_negative("reward.intervention", r.intervention)?;
         Ok(())
     }
 

@@ -47,6 +47,7 @@ pub mod error;
 pub mod eval;
 pub mod export;
 pub mod geometry;
+pub mod lane;
 pub mod noise;
 pub mod obstacle;
 pub mod reward;

@@ -1,10 +1,15 @@
 //! The reward (DESIGN §5): every term weighted in [`RewardWeights`] and reported per step.
 //!
+//! The weights make progress in lane, safely and smoothly, what pays: every positive term
+//! but acceptance is paid per metre driven, so a car at rest earns nothing, and a collision
+//! or an exit from the road costs what 133 m of driving earns ([`RewardWeights`] gives each
+//! weight's reason).
+//!
 //! Terms, each already signed and weighted in [`RewardBreakdown`]:
 //! - **accepted** (+`accepted`) when the controller accepted the trajectory;
 //! - **rejected** (−`rejected`) when it refused it;
-//! - **placement** (+`placement` × share of the trajectory's points inside the lane corridor,
-//!   i.e. where the car's body stays on the pavement), for any finite trajectory;
+//! - **placement** (+`placement` per metre of progress × share of the trajectory's points
+//!   inside the lane corridor, i.e. where the car's body stays on the pavement);
 //! - **collision** (−`collision`, terminal) on touching an obstacle or another car;
 //! - **off_road** (−`off_road`, terminal) when the body centre leaves the pavement, i.e. at
 //!   least half the car is on non-drivable surface;
@@ -12,9 +17,15 @@
 //! - **deviation** (−`deviation` × |offset from the nearest lane centre| / half a lane,
 //!   capped at 1);
 //! - **comfort** (−`comfort` × D/10) with D the [`disturbance_rating`] of the executed
-//!   motion over the step.
+//!   motion over the step;
+//! - **intervention** (−`intervention` × what the safety cage had to change: the share of the
+//!   plan its limit repair replaced, plus 1 when its corridor rule steered or braked, 2 for
+//!   the minimum-risk manoeuvre; braking for an obstacle is not charged). Shielded RL:
+//!   without it a policy leans on the cage, and random actions through the cage earn more
+//!   than standing still.
 
 use crate::config::RewardWeights;
+use egodrive_shared::{SafetyReport, SafetyRule};
 
 /// The weighted reward terms of one step; their sum is the reward.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -35,15 +46,26 @@ pub struct RewardBreakdown {
     pub deviation: f32,
     /// Comfort, from the disturbance rating (≤ 0).
     pub comfort: f32,
+    /// What the safety cage had to change (≤ 0).
+    pub intervention: f32,
 }
 
 impl RewardBreakdown {
     /// Names of the terms, in field order (for CSV headers and reports).
-    pub const NAMES: [&'static str; 8] =
-        ["accepted", "rejected", "placement", "collision", "off_road", "progress", "deviation", "comfort"];
+    pub const NAMES: [&'static str; 9] = [
+        "accepted",
+        "rejected",
+        "placement",
+        "collision",
+        "off_road",
+        "progress",
+        "deviation",
+        "comfort",
+        "intervention",
+    ];
 
     /// The terms in field order.
-    pub fn terms(&self) -> [f32; 8] {
+    pub fn terms(&self) -> [f32; 9] {
         [
             self.accepted,
             self.rejected,
@@ -53,6 +75,7 @@ impl RewardBreakdown {
             self.progress,
             self.deviation,
             self.comfort,
+            self.intervention,
         ]
     }
 
@@ -71,6 +94,7 @@ impl RewardBreakdown {
         self.progress += other.progress;
         self.deviation += other.deviation;
         self.comfort += other.comfort;
+        self.intervention += other.intervention;
     }
 }
 
@@ -91,6 +115,34 @@ pub struct StepOutcome {
     pub deviation: f32,
     /// Disturbance rating D of the executed motion, in [0, 10].
     pub disturbance: f32,
+    /// What the safety cage changed of the plan, in [0, 2] ([`cage_change`]).
+    pub cage_change: f32,
+}
+
+/// What the safety cage changed of a plan, from its report: the share its limit repair
+/// replaced (1 − blend, when a limit rule acted), plus 1 when its corridor rule acted; 2 for
+/// the minimum-risk manoeuvre. 0 for a plan no cage touched (the scripted baseline's).
+pub fn cage_change(report: &SafetyReport) -> f32 {
+    const LIMITS: [SafetyRule; 6] = [
+        SafetyRule::SpeedLimit,
+        SafetyRule::AccelLimit,
+        SafetyRule::JerkLimit,
+        SafetyRule::CurvatureLimit,
+        SafetyRule::LateralAccelLimit,
+        SafetyRule::HeadingLimit,
+    ];
+    let f = report.flags;
+    if f.contains(SafetyRule::MinimumRiskManeuver) {
+        return 2.0;
+    }
+    let mut change = 0.0;
+    if LIMITS.iter().any(|r| f.contains(*r)) {
+        change += (1.0 - report.blend).clamp(0.0, 1.0);
+    }
+    if f.contains(SafetyRule::Corridor) {
+        change += 1.0;
+    }
+    change
 }
 
 /// The weighted terms for `outcome`.
@@ -98,12 +150,13 @@ pub fn evaluate(outcome: &StepOutcome, w: &RewardWeights) -> RewardBreakdown {
     RewardBreakdown {
         accepted: if outcome.accepted { w.accepted } else { 0.0 },
         rejected: if outcome.accepted { 0.0 } else { -w.rejected },
-        placement: w.placement * outcome.placement_share.clamp(0.0, 1.0),
+        placement: w.placement * outcome.placement_share.clamp(0.0, 1.0) * outcome.progress.max(0.0),
         collision: if outcome.collided { -w.collision } else { 0.0 },
         off_road: if outcome.off_road { -w.off_road } else { 0.0 },
         progress: w.progress * outcome.progress,
         deviation: -w.deviation * outcome.deviation.clamp(0.0, 1.0),
         comfort: -w.comfort * outcome.disturbance.clamp(0.0, 10.0) / 10.0,
+        intervention: -w.intervention * outcome.cage_change.clamp(0.0, 2.0),
     }
 }
 
@@ -180,18 +233,31 @@ mod tests {
             progress: 2.0,
             deviation: 2.0,
             disturbance: 5.0,
+            cage_change: 1.5,
         };
         let r = evaluate(&crash, &w);
         assert_eq!(r.accepted, 0.0);
         assert_eq!(r.rejected, -w.rejected);
-        assert_eq!(r.placement, 0.5 * w.placement);
+        assert_eq!(r.placement, 0.5 * w.placement * 2.0);
         assert_eq!(r.collision, -w.collision);
         assert_eq!(r.off_road, -w.off_road);
         assert_eq!(r.progress, 2.0 * w.progress);
         assert_eq!(r.deviation, -w.deviation);
         assert_eq!(r.comfort, -0.5 * w.comfort);
+        assert_eq!(r.intervention, -1.5 * w.intervention);
         assert!((r.total() - r.terms().iter().sum::<f32>()).abs() < 1e-6);
         let good = evaluate(&StepOutcome { accepted: true, ..StepOutcome::default() }, &w);
         assert_eq!((good.accepted, good.rejected), (w.accepted, 0.0));
+    }
+
+    #[test]
+    fn standing_still_earns_nothing_and_a_crash_costs_more_than_a_hundred_metres() {
+        let w = RewardWeights::default();
+        let standing = StepOutcome { accepted: true, placement_share: 1.0, ..StepOutcome::default() };
+        assert!(evaluate(&standing, &w).total().abs() < 1e-6);
+        // 0.9 m a decision (9 m/s) in lane, on the pavement.
+        let driving = StepOutcome { accepted: true, placement_share: 1.0, progress: 0.9, ..StepOutcome::default() };
+        let per_metre = evaluate(&driving, &w).total() / 0.9;
+        assert!(w.collision >= 100.0 * per_metre, "{} vs {per_metre}", w.collision);
     }
 }

@@ -38,6 +38,13 @@ impl SplitMix {
     pub fn signed_unit(&mut self) -> f32 {
         2.0 * self.unit() - 1.0
     }
+
+    /// Standard normal (Box–Muller on two draws; the same on every target).
+    pub fn normal(&mut self) -> f32 {
+        let u1 = (self.unit() as f64 + 0.5 / (1u64 << 24) as f64).min(1.0);
+        let u2 = self.unit() as f64;
+        ((-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()) as f32
+    }
 }
 
 /// SplitMix64's finaliser: a bijective 64-bit mix.
@@ -59,6 +66,8 @@ pub enum Purpose {
     Noise = 3,
     /// Actions of the uniform-random driver.
     RandomDriver = 4,
+    /// Errors of the front camera's lane model.
+    LaneModel = 5,
 }
 
 /// The generator for (`seed`, `purpose`, `agent`, `step`).

@@ -286,6 +286,7 @@ pub fn step_from_wire(w: &StepResultV1) -> AgentStep {
             progress: t[5],
             deviation: t[6],
             comfort: t[7],
+            intervention: t[8],
         },
         controller,
         collided: w.flags & STEP_COLLIDED != 0,

@@ -158,3 +158,84 @@ mod tests {
         assert!(median.is_nan() && min.is_nan());
     }
 }
+
+/// How much of the plans PPO explores with the cage keeps ([`exploration_kept`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct ExplorationKept {
+    /// Decisions sampled (agents × steps).
+    pub decisions: usize,
+    /// The exploration noise's log σ at the start of the run.
+    pub log_std: f32,
+    /// Mean share of each sampled plan the cage's limit repair kept (1 untouched, 0 its core
+    /// or the minimum-risk manoeuvre).
+    pub mean_kept: f32,
+    /// Share of decisions whose plan kept at least 80 %.
+    pub kept_80: f32,
+    /// Share of decisions the limit repair changed at all.
+    pub repaired: f32,
+    /// Share of decisions that ended in the minimum-risk manoeuvre.
+    pub minimum_risk: f32,
+    /// Share of decisions in which each cage rule acted, by rule name.
+    pub safety_rules: std::collections::BTreeMap<String, f32>,
+}
+
+/// Drives `cfg`'s simulator for `steps` decisions with the network a run of `cfg` starts from,
+/// sampled with the run's exploration noise at the start (its log σ, its correlations), and
+/// measures how much of each sampled plan the cage's limit repair keeps (issue #48: a plan the
+/// cage erases teaches nothing).
+pub fn exploration_kept(cfg: &TrainConfig, steps: usize) -> Result<ExplorationKept, TrainError> {
+    use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+    use egodrive_shared::weights::AlignedBytes;
+    use egodrive_shared::{Command, SafetyRule};
+
+    let device = Device::flex().autodiff();
+    let (model, _) = crate::trainer::start::models(cfg, None, None, &device)?;
+    let out = crate::model::f32_values(model.log_std.val().into_data());
+    let log_std = out.iter().sum::<f32>() / out.len().max(1) as f32;
+    let bytes = model.to_weight_file(&cfg.network, &Default::default())?;
+    let weights = AlignedBytes::from_slice(&bytes);
+    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let mut rt = Runtime::new(&weights, rt_cfg).map_err(TrainError::Runtime)?;
+    let mut env = egodrive_sim::VecEnv::new(cfg.sim.clone())?;
+    env.reset(cfg.seed);
+    let p = &cfg.ppo;
+    let mut noise = crate::exploration::ExplorationNoise::new(env.len(), p.noise_correlation)
+        .with_knot_correlation(p.knot_noise_length);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let (mut kept, mut at_80, mut repaired, mut mrm, mut n) = (0.0f64, 0usize, 0usize, 0usize, 0usize);
+    let mut rules = [0usize; SafetyRule::ALL.len()];
+    for _ in 0..steps {
+        let eps = noise.next(&mut rng).to_vec();
+        let mut cmds = Vec::with_capacity(env.len());
+        for (i, obs) in env.observations().iter().enumerate() {
+            let mut cmd = Command::default();
+            rt.step(obs, Mode::Sampled(eps[i]), obs.header.timestamp_ns, &mut cmd);
+            let s = &cmd.safety;
+            let share = if s.flags.contains(SafetyRule::MinimumRiskManeuver) { 0.0 } else { s.blend };
+            kept += f64::from(share);
+            at_80 += usize::from(share >= 0.8);
+            repaired += usize::from(share < 1.0);
+            mrm += usize::from(s.flags.contains(SafetyRule::MinimumRiskManeuver));
+            for (count, rule) in rules.iter_mut().zip(SafetyRule::ALL) {
+                *count += usize::from(s.flags.contains(rule));
+            }
+            n += 1;
+            cmds.push(cmd);
+        }
+        for (i, st) in env.step(&cmds)?.iter().enumerate() {
+            if st.done() {
+                noise.restart(i);
+            }
+        }
+    }
+    let share = |c: usize| c as f32 / n.max(1) as f32;
+    Ok(ExplorationKept {
+        decisions: n,
+        log_std,
+        mean_kept: (kept / n.max(1) as f64) as f32,
+        kept_80: share(at_80),
+        repaired: share(repaired),
+        minimum_risk: share(mrm),
+        safety_rules: SafetyRule::ALL.iter().zip(rules).map(|(r, c)| (format!("{r:?}"), share(c))).collect(),
+    })
+}

@@ -115,6 +115,10 @@ pub enum Reference {
     CagedRandom,
     /// Uniform random actions expanded without the cage (the older, harsher scale).
     Random,
+    /// The scripted baseline's lane and speed choice acting through the 12 outputs and the
+    /// policy's cage ([`egodrive_sim::drivers::ReferenceAction::Scripted`]): what the action
+    /// space can express.
+    CagedScripted,
 }
 
 /// `reference` under `cfg`'s simulator and safety limits on `seeds`.
@@ -137,6 +141,10 @@ pub fn evaluate_driver(cfg: &TrainConfig, seeds: &[u64], reference: Reference) -
             evaluate(&mut env, &mut d, seeds)?
         }
         Reference::Random => evaluate(&mut env, &mut egodrive_sim::RandomDriver::new(seed), seeds)?,
+        Reference::CagedScripted => {
+            let mut d = CagedDriver::new(ReferenceAction::Scripted, &env, cfg.limits);
+            evaluate(&mut env, &mut d, seeds)?
+        }
     };
     Ok(PolicyEvaluation::from_summary(seeds, &summary))
 }

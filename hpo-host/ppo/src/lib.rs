@@ -57,6 +57,7 @@ pub mod run;
 pub mod schedule;
 pub mod seeding;
 pub mod trainer;
+pub mod value_norm;
 
 pub use config::{PlanChoice, PpoConfig, Preset, TrainConfig};
 pub use error::TrainError;

@@ -38,6 +38,28 @@ pub struct UpdateMetrics {
     /// `ppo.objective_episodes` episodes ([`recent_return`]); NaN in rows written before it was.
     #[serde(default = "not_measured")]
     pub objective: f32,
+    /// Explained variance of the critic's values (when acting) for the update's λ-returns.
+    #[serde(default = "not_measured")]
+    pub explained_variance: f32,
+    /// Mean distance along the track of the update's ended episodes, m.
+    #[serde(default = "not_measured")]
+    pub mean_distance: f32,
+    /// Mean full laps of the update's ended episodes.
+    #[serde(default = "not_measured")]
+    pub mean_laps: f32,
+    /// Share of the update's ended episodes that ended in a collision.
+    #[serde(default = "not_measured")]
+    pub collision_rate: f32,
+    /// Share of the update's ended episodes that ended off the road.
+    #[serde(default = "not_measured")]
+    pub off_road_rate: f32,
+    /// Mean and standard deviation of the value targets the critic is normalised by (0 and 1
+    /// without `ppo.value_normalization`).
+    #[serde(default)]
+    pub value_mean: f32,
+    /// See `value_mean`.
+    #[serde(default)]
+    pub value_std: f32,
 }
 
 fn not_measured() -> f32 {

@@ -51,7 +51,7 @@ pub struct ActorCritic {
     actor1: Linear,
     actor2: Linear,
     mean: Linear,
-    log_std: Param<Tensor<1>>,
+    pub(crate) log_std: Param<Tensor<1>>,
     critic1: Linear,
     critic2: Linear,
     value: Linear,
@@ -77,7 +77,7 @@ pub struct ActorCriticOutput {
 /// The values of a tensor this crate made as f32 (every one is). A tensor of another dtype
 /// here is a bug in this crate, and stops the run with its dtype named, rather than
 /// continuing on an empty vector.
-fn f32_values(data: TensorData) -> Vec<f32> {
+pub(crate) fn f32_values(data: TensorData) -> Vec<f32> {
     let dtype = data.dtype();
     match data.try_into_vec::<f32>() {
         Ok(v) => v,
@@ -276,6 +276,20 @@ impl ActorCritic {
         }
         let n = b.len();
         self.mean.bias = Some(Param::from_tensor(Tensor::from_data(TensorData::new(b, [n]), &device)));
+        self
+    }
+
+    /// The same network with the log σ of the lateral outputs of knot k (1–6) set to
+    /// `lateral + growth·ln(k/6)` (σ growing as (t/T)^growth along the horizon) and of the
+    /// speed outputs to `speed`.
+    pub fn with_log_std_profile(mut self, lateral: f32, growth: f32, speed: f32, device: &Device) -> Self {
+        let profile: Vec<f32> = (0..ACTION_DIM)
+            .map(|i| {
+                let knot = (i / 2 + 1) as f32 / (ACTION_DIM / 2) as f32;
+                if i % 2 == 0 { lateral + growth * knot.ln() } else { speed }
+            })
+            .collect();
+        self.log_std = Param::from_tensor(Tensor::from_floats(profile.as_slice(), device));
         self
     }
 

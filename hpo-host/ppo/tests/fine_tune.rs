@@ -152,7 +152,8 @@ fn the_shipped_fine_tuning_configs_are_valid() {
     let clone = TrainConfig::from_toml(include_str!("../configs/clone84.toml")).unwrap();
     clone.check().unwrap();
     let mut dagger = TrainConfig::preset(Preset::QuickPpo);
-    dagger.network.downsample = 1;
+    (dagger.network.downsample, dagger.network.ego_inputs) = (1, 0);
+    dagger.sim.trajectory = egodrive_shared::TrajectoryConfig::ego_frame();
     dagger.sim.obstacle_supersampling = 2;
     dagger.sim.max_episode_steps = 2000;
     assert_eq!((&clone.network, &clone.sim, &clone.limits), (&dagger.network, &dagger.sim, &dagger.limits));

@@ -158,7 +158,9 @@ fn weight_zero_or_no_labels_or_a_critic_only_step_is_plain_ppo_bit_for_bit() {
 /// came from the expansion; only directly built plans (braking) fall back to the projection.
 #[test]
 fn a_label_is_the_action_the_experts_plan_was_expanded_from() {
-    let cfg = TrainConfig::preset(Preset::QuickPpo);
+    // The expert's labels are ego-frame knots.
+    let mut cfg = TrainConfig::preset(Preset::QuickPpo);
+    cfg.sim.trajectory = egodrive_shared::TrajectoryConfig::ego_frame();
     let traj = cfg.sim.trajectory;
     let config = ImitationConfig::default().expert();
     let mut env = VecEnv::new(cfg.sim.clone()).unwrap();
@@ -197,6 +199,7 @@ fn a_label_is_the_action_the_experts_plan_was_expanded_from() {
 
 fn tiny() -> TrainConfig {
     let mut cfg = common::tiny_run(3);
+    cfg.sim.trajectory = egodrive_shared::TrajectoryConfig::ego_frame();
     cfg.ppo.critic_warmup_updates = 1;
     cfg.imitation = Some(ImitationConfig { weight: 2.0, decay: 0.5, ..ImitationConfig::default() });
     cfg

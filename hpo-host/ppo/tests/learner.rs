@@ -119,7 +119,8 @@ fn a_minibatch_of_the_wrong_input_size_is_refused_not_learned() {
 #[test]
 fn one_and_two_shards_follow_the_same_adam_trajectory_on_the_quick_network() {
     let device = Device::flex().autodiff();
-    let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::QuickPpo).network;
+    let shape =
+        NetworkShape { ego_inputs: 0, ..egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::QuickPpo).network };
     let side = shape.input_side();
     let (b, px) = (256, 3 * side * side);
     let bytes: Vec<u8> = noise(b * px, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();
@@ -170,7 +171,8 @@ fn a_critic_only_step_trains_the_critic_and_leaves_encoder_and_actor_bit_for_bit
     use egodrive_shared::TensorKind::{CriticFc1Bias, CriticFc1Weight, CriticFc2Bias, CriticFc2Weight};
     use egodrive_shared::TensorKind::{CriticValueBias, CriticValueWeight};
     let device = Device::flex().autodiff();
-    let shape = egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::QuickPpo).network;
+    let shape =
+        NetworkShape { ego_inputs: 0, ..egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::QuickPpo).network };
     let side = shape.input_side();
     let (b, px) = (64, 3 * side * side);
     let bytes: Vec<u8> = noise(b * px, 0.3).iter().map(|v| (v.abs() * 255.0) as u8).collect();

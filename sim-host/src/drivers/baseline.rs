@@ -13,7 +13,7 @@
 use egodrive_runtime::speed::MonotoneSpeed;
 use egodrive_runtime::trajectory::expand;
 use egodrive_shared::dims::{ACTION_DIM, KNOTS};
-use egodrive_shared::{Command, Trajectory};
+use egodrive_shared::{Command, LateralFrame, Trajectory, TrajectoryConfig};
 
 use super::{Driver, answer};
 use crate::controller::check;
@@ -100,6 +100,25 @@ pub struct BaselineDriver {
     pub config: BaselineConfig,
     lanes: Vec<Option<usize>>,
     direct_plans: u64,
+}
+
+/// The lane and speed the baseline chooses for a car ([`BaselineDriver::intent`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intent {
+    /// Index of the lane to drive in (0 the outermost).
+    pub lane: usize,
+    /// Speed to aim for, m/s.
+    pub speed: f32,
+}
+
+/// `config` with ego-frame knots: unchanged if it has them, else the ego-frame lateral range
+/// ([`TrajectoryConfig::ego_frame`]) with its knot timing and speed range.
+pub fn ego_frame_of(config: &TrajectoryConfig) -> TrajectoryConfig {
+    if config.lateral_frame == LateralFrame::EGO {
+        *config
+    } else {
+        TrajectoryConfig { knot_dt: config.knot_dt, speed_range: config.speed_range, ..TrajectoryConfig::ego_frame() }
+    }
 }
 
 /// Something ahead in a lane: distance from the car's front to its rear, m, and its speed.
@@ -270,12 +289,15 @@ impl BaselineDriver {
         lane
     }
 
-    fn target_speed(&self, world: &World, agent: usize, path: &LateralPath) -> (f32, Option<f32>) {
+    /// The speed to aim for along `path`, and the distance to stop within. With `ranged`, the
+    /// speed also keeps a bend's sideways offset over the horizon within the ego-frame knots'
+    /// lateral range (the baseline's own plans); lane-relative knots need no such limit.
+    fn target_speed(&self, world: &World, agent: usize, path: &LateralPath, ranged: bool) -> (f32, Option<f32>) {
         let track = world.track();
         let Some(me) = world.agents().get(agent) else { return (0.0, None) };
         let mut v = self.config.cruise_speed;
         let mut stop_within = None;
-        let cfg = &world.config().trajectory;
+        let cfg = &ego_frame_of(&world.config().trajectory);
         let horizon = KNOTS as f32 * cfg.knot_dt;
         // Turns within braking reach: keep the lateral acceleration comfortable, and keep the
         // curve's sideways offset over the horizon (x²κ/2 at x = v·horizon) inside the action's
@@ -286,7 +308,7 @@ impl BaselineDriver {
             if kappa > 0.0 {
                 let by_accel = (self.config.max_lateral_accel / kappa).sqrt();
                 let by_range = (2.0 * self.config.lateral_use * cfg.lateral_range / kappa).sqrt() / horizon;
-                let v_turn = by_accel.min(by_range);
+                let v_turn = if ranged { by_accel.min(by_range) } else { by_accel };
                 v = v.min((v_turn * v_turn + 2.0 * self.config.comfort_decel * ahead).sqrt());
             }
         }
@@ -299,6 +321,29 @@ impl BaselineDriver {
             }
         }
         (v.max(0.0), stop_within)
+    }
+
+    /// What the baseline would do with agent `agent` now: the lane it chooses and the speed it
+    /// aims for (0 where it would stop behind something), from the simulator's ground truth.
+    pub fn intent(&mut self, world: &World, agent: usize) -> Intent {
+        let Some(me) = world.agents().get(agent) else { return Intent { lane: 0, speed: 0.0 } };
+        let lane = self.choose_lane(world, agent);
+        let track = world.track();
+        let pose = me.vehicle.pose;
+        let rear = track.project(pose.x, pose.y);
+        let relative = crate::track::wrap_angle(pose.yaw - track.pose(rear.s, rear.d).yaw);
+        // The lateral path `plan_with_action` would plan, for the speed it would aim at.
+        let mut length = (self.config.change_time * me.vehicle.speed.max(5.0)).max(25.0);
+        let current = track.nearest_lane(me.frenet.d);
+        if lane != current {
+            let room = self.clear_ahead(world, agent, current);
+            length = length.min((room + 2.0).max(14.0));
+        }
+        let m0 = relative.clamp(-0.3, 0.3).tan();
+        let path = LateralPath { d0: me.frenet.d, m0, goal: track.lane_offset(lane), length };
+        let ranged = world.config().trajectory.lateral_frame == LateralFrame::EGO;
+        let (speed, _) = self.target_speed(world, agent, &path, ranged);
+        Intent { lane, speed }
     }
 
     /// The baseline's trajectory for agent `agent` (ego frame of its current observation).
@@ -329,7 +374,9 @@ impl BaselineDriver {
         let v0 = me.vehicle.speed;
         let rear = track.project(pose.x, pose.y);
         let goal = track.lane_offset(lane);
-        let cfg = &world.config().trajectory;
+        // The baseline plans in the ego frame whatever the world's policies use (its actions
+        // label imitation in that frame: `ego_frame_of`).
+        let cfg = &ego_frame_of(&world.config().trajectory);
         let limits = &world.config().controller;
         let mut base_len = (self.config.change_time * v0.max(5.0)).max(25.0);
         // A lane change around something close ahead must be completed before reaching it.
@@ -343,7 +390,7 @@ impl BaselineDriver {
         let relative = crate::track::wrap_angle(pose.yaw - track.pose(rear.s, rear.d).yaw);
         let m0 = relative.clamp(-0.3, 0.3).tan();
         let path = LateralPath { d0: me.frenet.d, m0, goal, length: base_len };
-        let (v_target, stop_within) = self.target_speed(world, agent, &path);
+        let (v_target, stop_within) = self.target_speed(world, agent, &path, true);
         let braking = v_target < v0 - 0.5;
         let (mut last, mut last_action) = (Trajectory::default(), None);
         // The direct builder: braking tries it first (the action expansion's ramps end in a
@@ -551,19 +598,7 @@ fn direct_trajectory(
     out
 }
 
-/// The ego-frame lateral position of the point at offset `d` on the track whose ego-frame
-/// forward position is `x` (found by correcting the station twice), for a car at `pose` whose
-/// rear axle is at station `s0`.
-pub fn lateral_at(track: &Track, pose: &crate::track::Pose, s0: f32, d: f32, x: f32) -> f32 {
-    let mut s = s0 + x;
-    let mut local = (x, 0.0);
-    for _ in 0..3 {
-        let p = track.pose(s, d);
-        local = pose.to_local(p.x, p.y);
-        s += x - local.0;
-    }
-    local.1
-}
+pub use crate::lane::lateral_at;
 
 impl Driver for BaselineDriver {
     fn drive(&mut self, env: &VecEnv, agent: usize) -> Command {

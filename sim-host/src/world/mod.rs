@@ -282,6 +282,9 @@ impl World {
         agent.sequence += 1;
         let mut image = SegmentationImage::filled(egodrive_shared::Class::Sky);
         self.noisy.paint(&mut image);
+        let truth = crate::lane::truth(&self.track, &agent.vehicle.pose);
+        let lane =
+            crate::lane::measured(truth, &self.config.lane_noise, self.seed, i as u32, agent.episodes, agent.frames);
         let v = &agent.vehicle;
         let ego = EgoState {
             speed: v.speed,
@@ -290,7 +293,7 @@ impl World {
             steering: v.steer,
             timestamp_ns: self.time_ns,
         };
-        Some(Observation::new(i as u32, agent.sequence, self.time_ns, ego, image))
+        Some(Observation::new(i as u32, agent.sequence, self.time_ns, ego, image).with_lane(lane))
     }
 
     /// The noise-free class frame of the last [`World::observe`] call.
@@ -308,7 +311,9 @@ impl World {
         // Controller stage.
         let mut verdicts = Vec::with_capacity(n);
         let mut placement = Vec::with_capacity(n);
+        let mut cage_reports = vec![egodrive_shared::SafetyReport::default(); n];
         for (i, cmd) in commands.iter().enumerate().take(n) {
+            cage_reports[i] = cmd.safety;
             let share = self.corridor_share(i, &cmd.trajectory);
             placement.push(share);
             let agent = &mut self.agents[i];
@@ -355,6 +360,7 @@ impl World {
                 progress,
                 deviation: ((agent.frenet.d - lane_centre).abs() / lane_half).min(1.0),
                 disturbance: disturbance_rating(&report.peaks),
+                cage_change: reward::cage_change(&cage_reports[i]),
             };
             let terms = reward::evaluate(&outcome, &self.config.reward);
             let r = terms.total();

@@ -78,6 +78,18 @@ pub struct PpoConfig {
     /// under σ = e^−1.6 ≈ 0.2 of the ±12 m lateral range perturbs it by metres.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_log_std: Option<f32>,
+    /// Growth of the lateral outputs' exploration noise along the horizon, at the start of the
+    /// run: knot k's lateral log σ is the initial log σ + growth·ln(k/6), so σ grows as
+    /// (t/T)^growth. Why: reaching a lateral offset δ within time t takes a lateral
+    /// acceleration of about 2δ/t², so the same noise on every knot is a plan whose first
+    /// knots break the v²κ limit and the cage erases; grown this way (3) the cage keeps most of
+    /// every sampled plan (`bench exploration`). Shapes a fresh network only (not an
+    /// `init_policy` or a DAgger fit). Default 0 (the same σ on every knot).
+    pub lateral_noise_growth: f32,
+    /// log σ of the speed outputs at the start of the run, where it should differ from the
+    /// lateral ones' (`initial_log_std`). Unset by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_speed_log_std: Option<f32>,
     /// Updates at the start of the run that train only the critic's own layers, on the
     /// unclipped value loss, while the actor acts unchanged (default 0). Fine-tuning needs
     /// them: an imitated actor comes with an untrained critic, whose value loss otherwise
@@ -101,6 +113,10 @@ pub struct PpoConfig {
     /// log-probability joins the surrogate as one more ratio, its entropy the bonus).
     /// Default `best`: with it the scores get no gradient.
     pub plan_choice: PlanChoice,
+    /// Whether the critic learns normalised value targets ([`crate::value_norm`]): λ-returns
+    /// over their running standard deviation, so the value clip (ε) is a share of a standard
+    /// deviation whatever the reward's scale. Default true.
+    pub value_normalization: bool,
     /// Correlation of each agent's choice draw from one decision to the next, in [0, 1): the
     /// uniform draw is Φ(z_t) with z_t = ρ·z_{t−1} + √(1−ρ²)·η_t, restarted each episode, so
     /// every draw is still uniform and the choice's probability unchanged. A choice redrawn
@@ -141,10 +157,13 @@ impl Default for PpoConfig {
             knot_noise_length: 0.0,
             learner_shards: 1,
             initial_log_std: None,
+            lateral_noise_growth: 0.0,
+            initial_speed_log_std: None,
             critic_warmup_updates: 0,
             corridor_penalty: 0.0,
             anchor_weight: 0.0,
             plan_choice: PlanChoice::Best,
+            value_normalization: true,
             choice_correlation: 0.97,
         }
     }
@@ -202,26 +221,13 @@ pub fn training_limits(sim: &SimConfig) -> SafetyLimits {
     sim.controller.safety_limits_within(SafetyLimits::default())
 }
 
-/// The simulator of the presets: `sim` with the placement reward raised from 0.05 to 0.25.
-/// Placement (the share of the planned trajectory on the pavement) is the one term that
-/// answers a steering choice at once; with 0.05 the first signal of a missed bend was the
-/// off-road penalty seconds later, and learning to follow bends was slow.
-///
-/// Acceptance and placement are paid standing still too (0.3 a decision, against 0.1 more
-/// for driving at 10 m/s), and quick policies stop behind the first obstacle in their lane
-/// instead of changing lanes. Measured, and left at the defaults: a progress weight of 0.4
-/// instead of 0.1, and ending episodes after 10 s standing still (`sim.stall_timeout`), each
-/// in one quick run, gave the same 600-decision return (150–154 against 153–156) and no lane
-/// changes. Also measured and not kept (quick runs with correlated exploration noise,
-/// 2,000-decision evaluation on 20 seeds, 0 laps in every one): scaling acceptance and
-/// placement by speed / 5 m/s so that standing earns nothing, and a penalty of 0.2 for each
-/// decision in which the cage braked for an obstacle on the plan. The cars still stopped
-/// behind the first obstacle in their lane; `examples/obstacle_visibility.rs` of the
-/// simulator shows why: at 15–25 m, where a lane change within the curvature-rate limit must
-/// begin, an obstacle covers 0–6 pixels of the 42×42 input (0–18 at 84×84; a cone at most 4).
+/// The simulator of the presets: `sim` as it is. The simulator's default reward is the
+/// design's (DESIGN §5, [`egodrive_sim::RewardWeights`]): progress in lane pays, standing
+/// still earns nothing. Until 2026-12-25 the presets raised the placement reward, paid at
+/// rest, and a car that never moved earned 77 % of the scripted baseline's return
+/// (docs/reward.md).
 pub fn training_sim(sim: SimConfig) -> SimConfig {
-    let reward = egodrive_sim::config::RewardWeights { placement: 0.25, ..sim.reward };
-    SimConfig { reward, ..sim }
+    sim
 }
 
 /// Named starting points.
@@ -297,19 +303,27 @@ impl TrainConfig {
                     batch_size: 256,
                     buffer_size: 4096,
                     time_horizon: 64,
-                    max_updates: 120,
-                    patience: 60,
+                    max_updates: 450,
+                    patience: 150,
                     beta: 1e-3,
                     noise_correlation: 0.9,
-                    // Measured on training seeds 1-3 (README, "PPO leans on the cage that
-                    // steers"): without it the policy leaves the road's edge to the cage.
-                    corridor_penalty: 0.1,
+                    // Exploration the cage keeps (`bench exploration`): lateral noise growing
+                    // along the horizon and smooth across knots, quieter speeds.
+                    knot_noise_length: 6.0,
+                    lateral_noise_growth: 3.0,
+                    initial_speed_log_std: Some(-3.0),
+                    // The simulator's reward charges what the cage changed (its intervention
+                    // term), the corridor rule included.
+                    corridor_penalty: 0.0,
                     ..PpoConfig::default()
                 },
                 network: NetworkShape {
                     downsample: 2,
                     actor_hidden: [64, 64],
                     critic_hidden: [64, 64],
+                    // The car's speed, acceleration, yaw rate and steering: a plan's speeds
+                    // must start at the car's own, which the image does not show.
+                    ego_inputs: 4,
                     ..NetworkShape::PAPER
                 },
                 sim: training_sim(SimConfig { max_episode_steps: 600, ..SimConfig::default() }),
@@ -324,6 +338,9 @@ impl TrainConfig {
                 // from-scratch log σ (−1.6, metres of lateral noise) and learning rate undo
                 // within a few updates, and its critic starts untrained.
                 let mut c = Self::preset(Preset::QuickPpo);
+                // The expert labels ego-frame knots (`BaselineDriver::plan_with_action`).
+                c.sim.trajectory = egodrive_shared::TrajectoryConfig::ego_frame();
+                c.ppo.corridor_penalty = 0.1;
                 c.network.ego_inputs = 4;
                 c.network.plans = 3;
                 c.sim.obstacle_supersampling = 2;
@@ -337,6 +354,9 @@ impl TrainConfig {
                     critic_warmup_updates: 10,
                     anchor_weight: 10.0,
                     max_updates: 30,
+                    knot_noise_length: 0.0,
+                    lateral_noise_growth: 0.0,
+                    initial_speed_log_std: None,
                     ..c.ppo
                 };
                 c
@@ -405,6 +425,19 @@ impl TrainConfig {
         }
         if !(p.lambda >= 0.0 && p.lambda <= 1.0) {
             return bad("ppo.lambda", "must be in [0, 1]");
+        }
+        if !(p.lateral_noise_growth >= 0.0 && p.lateral_noise_growth <= 10.0) {
+            return bad("ppo.lateral_noise_growth", "must be in [0, 10]");
+        }
+        if p.initial_speed_log_std.is_some_and(|l| !(-20.0..=2.0).contains(&l)) {
+            return bad("ppo.initial_speed_log_std", "must be in [-20, 2]");
+        }
+        let expert_labels = self.dagger.is_some() || self.imitation.is_some();
+        if expert_labels && self.sim.trajectory.lateral_frame != egodrive_shared::LateralFrame::EGO {
+            return bad(
+                "sim.trajectory.lateral_frame",
+                "must be \"ego\" with [dagger] or [imitation]: the scripted expert labels ego-frame knots",
+            );
         }
         if p.num_epoch == 0 {
             return bad("ppo.num_epoch", "must be at least 1");
@@ -587,9 +620,21 @@ mod tests {
         assert!(quick.dagger.is_some());
         assert_eq!((quick.network.plans, quick.network.ego_inputs), (3, 4));
         assert!(quick.ppo.anchor_weight > 0.0, "PPO is held near the fit");
-        for p in [Preset::QuickPpo, Preset::QuickTrial, Preset::Paper] {
+        assert_eq!(quick.sim.trajectory.lateral_frame, egodrive_shared::LateralFrame::EGO, "the expert's frame");
+        // PPO alone: one plan of lane-relative knots; the quick network also reads the car's
+        // own state, the paper's the image only.
+        for (p, ego) in [(Preset::QuickPpo, 4), (Preset::QuickTrial, 4), (Preset::Paper, 0)] {
             let c = TrainConfig::preset(p);
-            assert_eq!((c.dagger, c.network.plans, c.network.ego_inputs), (None, 1, 0), "{p:?}");
+            assert_eq!((c.dagger, c.network.plans, c.network.ego_inputs), (None, 1, ego), "{p:?}");
+            assert_eq!(c.sim.trajectory.lateral_frame, egodrive_shared::LateralFrame::LANE, "{p:?}");
         }
+    }
+
+    #[test]
+    fn an_expert_in_the_lane_frame_is_refused_by_key() {
+        let mut c = TrainConfig::preset(Preset::Quick);
+        c.sim.trajectory = egodrive_shared::TrajectoryConfig::default();
+        let e = c.check().unwrap_err();
+        assert_eq!(e.key, "sim.trajectory.lateral_frame");
     }
 }

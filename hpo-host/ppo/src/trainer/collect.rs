@@ -14,6 +14,7 @@ use crate::exploration::{ChoiceDraws, ExplorationNoise};
 use crate::imitation::Expert;
 use crate::input::{ego_input, network_input};
 use crate::rollout::Rollout;
+use crate::value_norm::ValueNorm;
 
 /// Mixed into the stream seed for the choice draws' generator.
 const CHOICE_STREAM: u64 = 0x636f_6963_655f_7631;
@@ -32,6 +33,14 @@ pub(crate) struct Collected {
     pub interventions: u64,
     /// Decisions made.
     pub decisions: u64,
+    /// Distances along the track of the episodes that ended, m.
+    pub distances: Vec<f32>,
+    /// Their full laps.
+    pub laps: Vec<f32>,
+    /// Episodes that ended in a collision.
+    pub collisions: u64,
+    /// Episodes that ended off the road.
+    pub off_roads: u64,
 }
 
 /// What collection carries from update to update: open segments, the noise of running
@@ -86,6 +95,7 @@ impl<'c> Collector<'c> {
         rt: &mut Runtime,
         rng: &mut ChaCha8Rng,
         env_steps: &mut u64,
+        norm: &ValueNorm,
     ) -> Result<Collected, TrainError> {
         let (cfg, p) = (self.cfg, &self.cfg.ppo);
         let d = cfg.network.downsample as usize;
@@ -98,11 +108,17 @@ impl<'c> Collector<'c> {
             rejects: 0,
             interventions: 0,
             decisions: 0,
+            distances: vec![],
+            laps: vec![],
+            collisions: 0,
+            off_roads: 0,
         };
+        let lap = egodrive_sim::Track::new(cfg.sim.track).lap_length();
+        // The critic's outputs in reward units (`ppo.value_normalization`).
         let value_of = |rt: &mut Runtime, obs: &Observation| {
             let mut c = Command::default();
             rt.step(obs, Mode::Deterministic, obs.header.timestamp_ns, &mut c);
-            c.policy.value
+            norm.denormalize(c.policy.value)
         };
         while out.buffer.len() < buffer_size {
             let inputs: Vec<(Vec<u8>, Vec<f32>)> = rollout
@@ -160,6 +176,10 @@ impl<'c> Collector<'c> {
                     self.choices.restart(i);
                     out.returns.push(st.episode_return);
                     out.lengths.push(st.episode_steps as f32);
+                    out.distances.push((st.laps_completed as f32 + st.lap_progress) * lap);
+                    out.laps.push(st.laps_completed as f32);
+                    out.collisions += u64::from(st.collided);
+                    out.off_roads += u64::from(st.off_road);
                 }
                 let c = &cmd.policy;
                 let step = Step {
@@ -168,7 +188,7 @@ impl<'c> Collector<'c> {
                     action: c.raw_action,
                     log_prob: c.log_prob,
                     mean: c.mean,
-                    value: c.value,
+                    value: norm.denormalize(c.value),
                     reward: learning_reward(st.reward, cmd.safety.flags, p.corridor_penalty),
                     expert_action,
                     choice: drawn.get(i).copied().flatten(),

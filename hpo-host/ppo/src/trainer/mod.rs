@@ -41,6 +41,7 @@ use crate::learner::Learner;
 use crate::metrics::{UpdateMetrics, recent_return};
 use crate::model::ActorCritic;
 use crate::rollout::Rollout;
+use crate::value_norm::ValueNorm;
 
 pub mod collect;
 pub mod start;
@@ -93,6 +94,10 @@ pub struct Checkpoint {
     pub weights: Vec<u8>,
     /// The best update's weights.
     pub best_policy: Vec<u8>,
+    /// The value targets' statistics (`ppo.value_normalization`); absent in checkpoints
+    /// written before they existed, which resume with fresh statistics.
+    #[serde(default)]
+    pub value_norm: Option<ValueNorm>,
 }
 
 /// The seed of the simulator and noise streams of a run resumed at `update`.
@@ -162,6 +167,10 @@ pub fn train_from(
     };
     let mut env_steps = 0u64;
     let mut since_best = 0;
+    let mut norm = ValueNorm::new(p.value_normalization);
+    if let Some(n) = resume.as_ref().and_then(|c| c.value_norm) {
+        norm = n;
+    }
     if let Some(c) = resume {
         (report.metrics, report.best_return, report.best_update, report.best_policy) =
             (c.metrics, c.best_return, c.best_update, c.best_policy);
@@ -176,15 +185,19 @@ pub fn train_from(
         let weights = AlignedBytes::from_slice(&policy_bytes);
         let mut rt = Runtime::new(&weights, rt_cfg).map_err(TrainError::Runtime)?;
         rollout.load_policy(&policy_bytes)?;
-        let mut batch = collector.collect(rollout, &mut rt, &mut rng, &mut env_steps)?;
+        let mut batch = collector.collect(rollout, &mut rt, &mut rng, &mut env_steps, &norm)?;
+        let acting = norm;
+        norm.update(batch.buffer.iter().map(|e| e.target));
         normalise_advantages(&mut batch.buffer);
         if collector.samples_choice() {
             let steps = batch.buffer.iter_mut().map(|e| &mut e.step).chain(collector.open_steps_mut());
             update::choose_plans(&learner, steps, side, p.batch_size, cfg.network.plans as usize)?;
         }
         let settings = schedules.settings(cfg, update);
-        let losses = update::epochs(&mut learner, &batch.buffer, settings, cfg, &mut rng)?;
-        report.metrics.push(update::metrics_row(update, env_steps, &batch, &losses, &schedules, settings, started));
+        let norms = update::Norms { acting, learning: norm };
+        let losses = update::epochs(&mut learner, &batch.buffer, settings, cfg, &mut rng, norms)?;
+        let learned = update::Learned { losses: &losses, values: &norm };
+        report.metrics.push(update::metrics_row(update, env_steps, &batch, learned, &schedules, settings, started));
         let objective = recent_return(&report.metrics, p.objective_episodes);
         if let Some(last) = report.metrics.last_mut() {
             last.objective = objective;
@@ -210,6 +223,7 @@ pub fn train_from(
             metrics: report.metrics.clone(),
             weights: policy_bytes.clone(),
             best_policy: report.best_policy.clone(),
+            value_norm: Some(norm),
         };
         if let Some(last) = report.metrics.last() {
             on_update(last, &checkpoint);

@@ -42,6 +42,15 @@ pub(crate) fn models(
     if let (true, Some(l)) = (start_needed, cfg.ppo.initial_log_std) {
         model = model.with_log_std(l, device);
     }
+    // The noise profile shapes a fresh network's exploration; a start policy keeps its own σ
+    // (unless `initial_log_std` replaces it, above).
+    let p = &cfg.ppo;
+    let fresh = cfg.init_policy.is_none() && cfg.dagger.is_none();
+    if start_needed && fresh && (p.lateral_noise_growth > 0.0 || p.initial_speed_log_std.is_some()) {
+        let lateral = p.initial_log_std.unwrap_or(crate::model::INITIAL_LOG_STD);
+        let speed = p.initial_speed_log_std.unwrap_or(lateral);
+        model = model.with_log_std_profile(lateral, p.lateral_noise_growth, speed, device);
+    }
     let anchor = model.clone();
     if let Some(c) = resume {
         let aligned = AlignedBytes::from_slice(&c.weights);

@@ -11,6 +11,7 @@ use crate::error::TrainError;
 use crate::learner::{Learner, Minibatch, StepSettings};
 use crate::metrics::UpdateMetrics;
 use crate::schedule::LinearSchedule;
+use crate::value_norm::{ValueNorm, explained_variance};
 
 /// For each of `steps` with a choice draw and no choice found yet: the plan the runtime picked
 /// with it and that plan's log-probability, from the scores of the network that acted (the
@@ -101,14 +102,24 @@ impl Schedules {
 /// KL, clip fraction, imitation.
 pub(crate) type Losses = [f32; 6];
 
+/// The value statistics of an update: those the buffer's values were collected under, and
+/// those its targets are learned under (`acting` with the buffer's targets folded in).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Norms {
+    pub acting: ValueNorm,
+    pub learning: ValueNorm,
+}
+
 /// `num_epoch` passes of shuffled minibatches of `batch` over `buffer`; a final minibatch
-/// smaller than half a batch is dropped.
+/// smaller than half a batch is dropped. Targets and old values enter the loss normalised
+/// ([`crate::value_norm`]).
 pub(crate) fn epochs(
     learner: &mut Learner,
     buffer: &[Experience],
     settings: StepSettings,
     cfg: &TrainConfig,
     rng: &mut ChaCha8Rng,
+    norms: Norms,
 ) -> Result<Losses, TrainError> {
     let p = &cfg.ppo;
     let side = cfg.network.input_side();
@@ -126,7 +137,8 @@ pub(crate) fn epochs(
             let mut minibatch = Minibatch::with_capacity(chunk.len(), side);
             for e in chunk.iter().filter_map(|&k| buffer.get(k)) {
                 let st = &e.step;
-                minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, e.target, st.value);
+                let (target, old) = (norms.learning.normalize(e.target), norms.acting.normalize(st.value));
+                minibatch.push(&st.input, &st.action, &st.log_prob, e.advantage, target, old);
                 minibatch.push_ego(&st.ego);
                 if several_plans {
                     minibatch.push_driven(&st.mean);
@@ -149,18 +161,25 @@ pub(crate) fn epochs(
     Ok(sums.map(|s| s / batches.max(1.0)))
 }
 
+/// What an update learned: its losses and the value statistics its critic now uses.
+pub(crate) struct Learned<'a> {
+    pub losses: &'a Losses,
+    pub values: &'a ValueNorm,
+}
+
 /// The update's row of metrics (its objective is filled in by the loop, which pools
 /// episodes across updates).
 pub(crate) fn metrics_row(
     update: usize,
     env_steps: u64,
     batch: &Collected,
-    losses: &Losses,
+    learned: Learned<'_>,
     schedules: &Schedules,
     settings: StepSettings,
     started: std::time::Instant,
 ) -> UpdateMetrics {
-    let [pl, vl, ent, kl, cf, il] = *losses;
+    let norm = learned.values;
+    let [pl, vl, ent, kl, cf, il] = *learned.losses;
     let returns = &batch.returns;
     let mean = |v: &[f32]| if v.is_empty() { f32::NAN } else { v.iter().sum::<f32>() / v.len() as f32 };
     let mr = mean(returns);
@@ -191,5 +210,15 @@ pub(crate) fn metrics_row(
         imitation_loss: il,
         imitation_weight: settings.imitation_weight,
         objective: f32::NAN,
+        explained_variance: explained_variance(
+            &batch.buffer.iter().map(|e| e.step.value).collect::<Vec<_>>(),
+            &batch.buffer.iter().map(|e| e.target).collect::<Vec<_>>(),
+        ),
+        mean_distance: mean(&batch.distances),
+        mean_laps: mean(&batch.laps),
+        collision_rate: batch.collisions as f32 / returns.len().max(1) as f32,
+        off_road_rate: batch.off_roads as f32 / returns.len().max(1) as f32,
+        value_mean: norm.moments().0 as f32,
+        value_std: norm.moments().1 as f32,
     }
 }

@@ -14,5 +14,7 @@ pub fn tiny_run(updates: usize) -> TrainConfig {
     cfg.ppo.time_horizon = 16;
     cfg.ppo.num_epoch = 1;
     cfg.ppo.max_updates = updates;
+    // The image alone, as the tests that use it were written for.
+    cfg.network.ego_inputs = 0;
     cfg
 }

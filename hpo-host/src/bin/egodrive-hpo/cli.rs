@@ -183,6 +183,8 @@ enum BenchCmd {
     Claims(crate::cluster::ClaimsArgs),
     /// PPO update throughput (samples/s) and end-to-end training throughput (env steps/s).
     Ppo(crate::policy::BenchPpoArgs),
+    /// How much of each plan PPO explores with at the start of a run the safety cage keeps.
+    Exploration(crate::policy::BenchExplorationArgs),
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -294,6 +296,7 @@ pub fn run() -> Result<ExitCode> {
         Cmd::Bench(BenchCmd::Timing(a)) => bench_timing(a),
         Cmd::Bench(BenchCmd::Claims(a)) => crate::cluster::bench_claims(a),
         Cmd::Bench(BenchCmd::Ppo(a)) => crate::policy::bench_ppo(a),
+        Cmd::Bench(BenchCmd::Exploration(a)) => crate::policy::bench_exploration(a),
         Cmd::Worker(a) => crate::cluster::worker(a),
         Cmd::Study(a) => study(a),
         Cmd::Trials(a) => trials(a),

@@ -31,7 +31,8 @@ pub struct EvalArgs {
     max_episode_steps: Option<u32>,
     /// Also evaluate, on the same seeds and config, the references no policy can game: the
     /// scripted baseline, a standing car and the random driver, both through the policy's
-    /// safety cage, and the random driver without it; printed beside the policy's figures.
+    /// safety cage, the random driver without it, and the scripted lane and speed choice acting
+    /// through the 12 outputs and the cage; printed beside the policy's figures.
     #[arg(long)]
     references: bool,
 }
@@ -59,17 +60,64 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         let standing = evaluate_driver(&cfg, &seeds, Reference::Standing)?;
         let random_caged = evaluate_driver(&cfg, &seeds, Reference::CagedRandom)?;
         let random = evaluate_driver(&cfg, &seeds, Reference::Random)?;
+        let scripted_caged = evaluate_driver(&cfg, &seeds, Reference::CagedScripted)?;
         let all = serde_json::json!({
             "policy": report,
             "baseline": baseline,
             "standing": standing,
             "random_caged": random_caged,
             "random": random,
+            "scripted_caged": scripted_caged,
         });
         println!("{}", serde_json::to_string_pretty(&all)?);
     } else {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Arguments of `bench exploration`.
+#[derive(Args)]
+pub struct BenchExplorationArgs {
+    /// Training preset whose start (network, log σ, noise correlations, simulator, limits) is
+    /// measured.
+    #[arg(long, default_value = "quick-ppo")]
+    preset: String,
+    /// Decisions per agent.
+    #[arg(long, default_value_t = 400)]
+    steps: usize,
+    /// Replaces the preset's log σ at the start (`ppo.initial_log_std`).
+    #[arg(long, allow_hyphen_values = true)]
+    log_std: Option<f32>,
+    /// Replaces the preset's `ppo.knot_noise_length`.
+    #[arg(long)]
+    knot_noise_length: Option<f32>,
+    /// Replaces the preset's `ppo.noise_correlation`.
+    #[arg(long)]
+    noise_correlation: Option<f32>,
+    /// Replaces the preset's `ppo.lateral_noise_growth`.
+    #[arg(long)]
+    lateral_noise_growth: Option<f32>,
+}
+
+/// Runs `bench exploration`, printing JSON.
+pub fn bench_exploration(a: BenchExplorationArgs) -> Result<ExitCode> {
+    let mut cfg = egodrive_ppo::TrainConfig::preset(a.preset.parse()?);
+    if a.log_std.is_some() {
+        cfg.ppo.initial_log_std = a.log_std;
+    }
+    if let Some(l) = a.knot_noise_length {
+        cfg.ppo.knot_noise_length = l;
+    }
+    if let Some(r) = a.noise_correlation {
+        cfg.ppo.noise_correlation = r;
+    }
+    if let Some(g) = a.lateral_noise_growth {
+        cfg.ppo.lateral_noise_growth = g;
+    }
+    cfg.check()?;
+    let kept = egodrive_ppo::bench::exploration_kept(&cfg, a.steps)?;
+    println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "preset": a.preset, "kept": kept }))?);
     Ok(ExitCode::SUCCESS)
 }
 
