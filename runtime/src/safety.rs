@@ -231,8 +231,8 @@ impl SafetyCage {
         // as the ego frame places them, toward the ego-frame arc, as the ego frame repairs.
         let along = Plan::knot_distances(&kept, v0, cfg);
         let mut ego = kept;
-        for (lateral, s) in ego.lateral.iter_mut().zip(along) {
-            *lateral = frame.to_ego(s, *lateral)[1];
+        for (k, (lateral, s)) in ego.lateral.iter_mut().zip(along).enumerate() {
+            *lateral = frame.place(k, s, *lateral)[1];
         }
         let arc = ego.smoothed(v0, &KnotFrame::Ego, &self.limits, cfg);
         let build_ego = |k: Knots| {

@@ -22,7 +22,7 @@ fn the_standing_driver_stops_and_stays_stopped() {
 fn the_reward_orders_the_references_as_their_driving_does() {
     use egodrive_sim::BaselineDriver;
     use egodrive_sim::drivers::BaselineConfig;
-    let cfg = SimConfig { agents: 3, max_episode_steps: 400, ..SimConfig::default() };
+    let cfg = SimConfig { agents: 2, max_episode_steps: 800, ..SimConfig::default() };
     let limits = cfg.controller.safety_limits_within(SafetyLimits::default());
     let seeds = [1_000_000];
     let run = |d: &mut dyn egodrive_sim::drivers::Driver| {
@@ -42,7 +42,7 @@ fn the_reward_orders_the_references_as_their_driving_does() {
         r(&random),
         r(&scripted)
     );
-    assert!(r(&baseline) > 40.0, "{}", r(&baseline));
+    assert!(r(&baseline) > 80.0, "{}", r(&baseline));
     assert!(r(&standing).abs() <= 0.05 * r(&baseline), "standing {} against {}", r(&standing), r(&baseline));
     assert!(r(&random) < r(&standing), "random {} against standing {}", r(&random), r(&standing));
     assert!(scripted.mean_distance() > 0.6 * baseline.mean_distance(), "{} m", scripted.mean_distance());
