@@ -7,7 +7,6 @@
 //! straight line whose every bend the network must produce itself. The ego frame (offsets
 //! from the car's own axis) remains for policies trained in it.
 
-use egodrive_shared::dims::KNOTS;
 use egodrive_shared::{LaneModel, LateralFrame};
 
 /// Distance within which a knot is drawn from its place in the lane toward the car's own
@@ -81,49 +80,6 @@ impl KnotFrame {
         }
     }
 
-    /// The ego-frame point of knot `knot` (0–5) of a plan whose knots lie `s` m along the
-    /// axis. In the lane frame the knot's offset `n` is where the plan heads: knot k lies a
-    /// share q(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (τ = (k+1)/6, the minimum-jerk shape: [`approach`]) of
-    /// the way from the car's own offset to `n`, plus the car's heading relative to the lane,
-    /// carried on and faded out over the horizon (m0·s·(1 − τ)²). So all zeros is a smooth
-    /// return to the lane centre that leaves along the car's heading, a held offset of one
-    /// lane width is a minimum-jerk lane change that keeps the lateral speed it has built up
-    /// from one decision's plan to the next, and an output (the mean or its noise) moves the
-    /// plan least near the car, where the car can least follow it. In the ego frame the knot
-    /// is (s, n).
-    pub fn place(&self, knot: usize, s: f32, n: f32) -> [f32; 2] {
-        match self {
-            KnotFrame::Ego => [s, n],
-            KnotFrame::Lane(_) => {
-                let (own, q) = self.own_line(knot, s);
-                self.to_ego(s, own + q * (n - self.ego_offset().0))
-            }
-        }
-    }
-
-    /// The offset `n` that [`KnotFrame::place`] places at the ego-frame point (x, y) as knot
-    /// `knot`, and the knot's distance along the axis.
-    pub fn unplace(&self, knot: usize, x: f32, y: f32) -> (f32, f32) {
-        let (s, reached) = self.from_ego(x, y);
-        match self {
-            KnotFrame::Ego => (s, reached),
-            KnotFrame::Lane(_) => {
-                let (own, q) = self.own_line(knot, s);
-                (s, self.ego_offset().0 + (reached - own) / q.max(1e-3))
-            }
-        }
-    }
-
-    /// Where knot `knot`, `s` m along the lane, lies when its offset is the car's own: the
-    /// car's offset plus its heading carried on and faded out, and the share q of the way to
-    /// its own offset the knot goes.
-    fn own_line(&self, knot: usize, s: f32) -> (f32, f32) {
-        let (e, m0) = self.ego_offset();
-        let tau = ((knot + 1) as f32 / KNOTS as f32).min(1.0);
-        let u = 1.0 - tau;
-        (e + m0 * s * u * u, approach(knot))
-    }
-
     /// Where the car is in this frame: its offset from the axis, m, and the slope of its
     /// heading relative to the axis (0 and 0 in the ego frame).
     pub fn ego_offset(&self) -> (f32, f32) {
@@ -135,14 +91,6 @@ impl KnotFrame {
             }
         }
     }
-}
-
-/// The share of the way from the car's own offset to its own that knot `knot` (0–5) of a
-/// lane-frame plan goes: the minimum-jerk shape q(τ) = 10τ³ − 15τ⁴ + 6τ⁵ at τ = (k+1)/6
-/// (0.036, 0.21, 0.5, 0.79, 0.96, 1).
-pub fn approach(knot: usize) -> f32 {
-    let tau = ((knot + 1) as f32 / KNOTS as f32).min(1.0);
-    tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
 }
 
 /// How far (0–1) a knot `s` m along the lane lies from the car's axis toward its place in the

@@ -199,11 +199,12 @@ impl SafetyCage {
         if violated.is_empty() {
             return Ok(LimitRepair { knots: *knots, plan, trajectory, blend: 1.0, violated, frame: *frame });
         }
-        let build = |k: Knots| {
-            let p = Plan::from_knots(&k, v0, frame, cfg);
+        let build_in = |k: Knots, f: &KnotFrame| {
+            let p = Plan::from_knots(&k, v0, f, cfg);
             let t = p.sample();
             (k, p, t)
         };
+        let build = |k: Knots| build_in(k, frame);
         let ok = |t: &Trajectory, mask: u32| self.limit_violations(t, v0).0 & mask == 0;
         if let KnotFrame::Ego = frame {
             let reference = knots.smoothed(v0, frame, &self.limits, cfg);
@@ -231,15 +232,11 @@ impl SafetyCage {
         // as the ego frame places them, toward the ego-frame arc, as the ego frame repairs.
         let along = Plan::knot_distances(&kept, v0, cfg);
         let mut ego = kept;
-        for (k, (lateral, s)) in ego.lateral.iter_mut().zip(along).enumerate() {
-            *lateral = frame.place(k, s, *lateral)[1];
+        for (lateral, s) in ego.lateral.iter_mut().zip(along) {
+            *lateral = frame.to_ego(s, *lateral)[1];
         }
         let arc = ego.smoothed(v0, &KnotFrame::Ego, &self.limits, cfg);
-        let build_ego = |k: Knots| {
-            let p = Plan::from_knots(&k, v0, &KnotFrame::Ego, cfg);
-            let t = p.sample();
-            (k, p, t)
-        };
+        let build_ego = |k: Knots| build_in(k, &KnotFrame::Ego);
         let blended = |lambda: f32| build_ego(ego.blend_lateral(&arc, lambda));
         self.bisect(blended, |t| ok(t, u32::MAX), violated, KnotFrame::Ego).ok_or(violated)
     }

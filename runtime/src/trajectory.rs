@@ -100,11 +100,10 @@ impl Knots {
     }
 
     /// The knots' lane-frame smooth core, the cage's first repair reference in the lane
-    /// frame: the speeds' ramp ([`Knots::speed_core`]) and every knot at one offset, the one
-    /// that fits the knots best (weighted by how much of its offset each knot reaches,
-    /// [`crate::lane::approach`]), which [`KnotFrame::place`] makes a minimum-jerk shift from
-    /// where the car is to that offset; the shift shrunk until the plan keeps a margin inside
-    /// `limits`.
+    /// frame: the speeds' ramp ([`Knots::speed_core`]) and, laterally, a minimum-jerk shift
+    /// q(τ) = 10τ³ − 15τ⁴ + 6τ⁵ from where the car is in the lane to the offset that fits the
+    /// knots best, the car's heading relative to the lane fading out over the horizon; the
+    /// shift shrunk until the plan keeps a margin inside `limits`.
     ///
     /// Why a shift, not an arc: the lateral offsets are relative to the lane, so the plan
     /// the policy means is a lane change (or a return to the centre line) along the road; a
@@ -112,24 +111,35 @@ impl Knots {
     /// into the shift nearest to it, so exploration that aims at the next lane gets there.
     pub fn lane_smoothed(&self, v0: f32, frame: &KnotFrame, limits: &SafetyLimits, config: &TrajectoryConfig) -> Knots {
         let v0 = v0.max(0.0);
-        let (_, speed, _) = self.speed_core(v0, limits, config);
-        let (e, _) = frame.ego_offset();
-        let (mut wn, mut ww) = (0.0f32, 0.0f32);
-        for (k, n) in self.lateral.iter().enumerate() {
-            let w = crate::lane::approach(k);
-            wn += w * w * n;
-            ww += w * w;
+        let (_, speed, along) = self.speed_core(v0, limits, config);
+        let (e, m0) = frame.ego_offset();
+        let horizon = KNOTS as f32 * config.knot_dt;
+        let reach = along.last().copied().unwrap_or(0.0).max(1e-3);
+        let shape: [f32; KNOTS] = core::array::from_fn(|k| {
+            let tau = (k + 1) as f32 * config.knot_dt / horizon;
+            tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+        });
+        // The car's heading relative to the lane, fading out over the horizon: the shift
+        // leaves along the car's heading, as the spline does.
+        let fade: [f32; KNOTS] = core::array::from_fn(|k| {
+            let u = 1.0 - (along[k] / reach).min(1.0);
+            m0 * along[k] * u * u
+        });
+        let (mut qd, mut qq) = (0.0f32, 0.0f32);
+        for ((q, l), f) in shape.iter().zip(&self.lateral).zip(&fade) {
+            qd += q * (l - e - f);
+            qq += q * q;
         }
-        let target = if ww > 1e-6 { wn / ww } else { e };
-        let mut shift = target - e;
-        let mut out = Knots { lateral: [e + shift; KNOTS], speed };
+        let mut shift = if qq > 1e-6 { qd / qq } else { 0.0 };
+        let lateral = |shift: f32| -> [f32; KNOTS] { core::array::from_fn(|k| e + fade[k] + shift * shape[k]) };
+        let mut out = Knots { lateral: lateral(shift), speed };
         for _ in 0..5 {
             let worst = worst_bend(&Plan::from_knots(&out, v0, frame, config).sample(), limits);
             if !(worst > MARGIN) {
                 break;
             }
             shift *= (MARGIN / worst).min(0.8);
-            out.lateral = [e + shift; KNOTS];
+            out.lateral = lateral(shift);
         }
         out
     }
@@ -150,7 +160,7 @@ impl Knots {
         let (accel, speed, along) = self.speed_core(v0, limits, config);
         let here = Plan::knot_distances(self, v0, config);
         // The knots' ego-frame lateral positions.
-        let mine: [f32; KNOTS] = core::array::from_fn(|k| frame.place(k, here[k], self.lateral[k])[1]);
+        let mine: [f32; KNOTS] = core::array::from_fn(|k| frame.to_ego(here[k], self.lateral[k])[1]);
         // y = c·x² has curvature 2c at the ego; fit c to the lateral offsets.
         let (mut xy, mut xx) = (0.0f32, 0.0f32);
         for (x, y) in along.iter().zip(&mine) {
@@ -195,8 +205,8 @@ impl Knots {
         // Back into `frame`: each ego-frame knot's offset from the frame's axis.
         if let KnotFrame::Lane(_) = frame {
             let at = Plan::knot_distances(&out, v0, config);
-            for (k, (lateral, x)) in out.lateral.iter_mut().zip(at).enumerate() {
-                *lateral = frame.unplace(k, x, *lateral).1;
+            for (lateral, x) in out.lateral.iter_mut().zip(at) {
+                *lateral = frame.from_ego(x, *lateral).1;
             }
         }
         out
@@ -236,7 +246,7 @@ impl Plan {
     pub fn from_knots(knots: &Knots, ego_speed: f32, frame: &KnotFrame, config: &TrajectoryConfig) -> Self {
         let speed = Self::speed_through(knots, ego_speed, config);
         let xy: [[f32; 2]; KNOTS] =
-            core::array::from_fn(|k| frame.place(k, speed.distance_at_knot(k + 1), knots.lateral[k]));
+            core::array::from_fn(|k| frame.to_ego(speed.distance_at_knot(k + 1), knots.lateral[k]));
         Self {
             path: Path::Spline(SplinePath::through(&xy)),
             profile: SpeedProfile::Monotone(speed),

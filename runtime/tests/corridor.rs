@@ -2,6 +2,8 @@
 //! back onto the road where a bend within the limits keeps it there, and braked before the
 //! edge only where none does.
 
+mod support;
+
 use egodrive_runtime::{Outcome, SafetyCage};
 use egodrive_shared::dims::{ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH};
 use egodrive_shared::{
@@ -11,23 +13,13 @@ use egodrive_shared::{
 
 const SPEED: f32 = 6.0;
 
-/// Limits of a vehicle with wider ranges than the default's (those the runtime had before its
-/// defaults moved inside the simulator's controller): the scenes below were sized for them.
-fn limits() -> SafetyLimits {
-    SafetyLimits {
-        max_decel: 6.0,
-        max_jerk: 12.0,
-        max_curvature: 0.25,
-        max_curvature_rate: 0.03,
-        max_lateral_accel: 5.0,
-        brake_jerk: 10.0,
-        ..SafetyLimits::default()
-    }
-}
-
 /// The cage with ego-frame knots: these scenes put the road where no lane model says it is.
 fn cage() -> SafetyCage {
-    SafetyCage { limits: limits(), camera: CameraModel::default(), trajectory: TrajectoryConfig::ego_frame() }
+    SafetyCage {
+        limits: support::wide_limits(),
+        camera: CameraModel::default(),
+        trajectory: TrajectoryConfig::ego_frame(),
+    }
 }
 
 /// A frame of road between `right(x)` and `right(x) + 8` m (y to the left), terrain around.
@@ -75,7 +67,7 @@ fn a_path_off_the_road_is_bent_back_onto_it_without_braking() {
     assert!(report.flags.contains(SafetyRule::Corridor), "flags {:b}", report.flags.0);
     assert_eq!(report.stop_distance, 0.0, "bent, not braked");
     assert!(cage().limit_violations(&traj, SPEED).is_empty());
-    let half_width = limits().half_width;
+    let half_width = support::wide_limits().half_width;
     for p in traj.points.iter().filter(|p| p.arc_length < 15.0) {
         assert!(p.y > edge_ahead(p.x) + half_width, "{:.1} m ahead, {:+.2} m: off the road", p.x, p.y);
     }

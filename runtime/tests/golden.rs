@@ -119,21 +119,21 @@ fn paper_network_gives_the_golden_hashes() {
 }
 
 /// Hashes of the ego-input network's commands at 4 and 10 m/s.
-const GOLDEN_EGO: [u64; 2] = [0xdd9de07fd13d00e0, 0xccc05c6a8db33ff9];
+const GOLDEN_EGO: [u64; 2] = [0x3c5032ab94d1c475, 0xad608386ca33281c];
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else. Re-pinned
 /// on 2026-12-25 for issue #48: the observation carries a lane model (message version 2), the
 /// knots are lane-relative by default (lateral range 4.5 m), the lane frame repairs speeds and
 /// offsets one after the other, and the default safety limits moved inside the car
 /// controller's ranges (jerk 3.6, curvature 0.18, v²κ 3.6); every hash below changed with it.
-const GOLDEN_SMALL: [u64; 3] = [0x4b9dcfa8e1c6d594, 0x40f60bbd3d67abd2, 0x1748ac5c663c64f1];
+const GOLDEN_SMALL: [u64; 3] = [0x0780f968d27c2139, 0xcfac1fb1a90561f8, 0x388d5005b75d514a];
 /// The same for the version-2 file of the same weights, pinned before version 3 (plans).
-const GOLDEN_SMALL_V2: [u64; 3] = [0x3893bd61cff9aac0, 0x1346d8681677426a, 0x81afe7419e8f26c5];
+const GOLDEN_SMALL_V2: [u64; 3] = [0xb5a657f9931b956d, 0x1a0f6879e00125ec, 0x7ef51d2e46f10962];
 /// The same for the version-1 file of the same weights, pinned before version 2.
-const GOLDEN_SMALL_V1: [u64; 3] = [0x783b8a4562f05a39, 0x42f38b767f7a5c13, 0x1f3c226280e8ef64];
+const GOLDEN_SMALL_V1: [u64; 3] = [0xdc84131ac2e0348c, 0x7849a38d7ad2b4ed, 0x8ec2725501b1ac2b];
 /// (Every golden hash includes the policy id, the file's CRC, which format version 3 changed.)
 /// CRC of the generated paper-size weight file, and the hashes of its commands (the second
 /// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0xb3945b5ea6a05dd7, 0x09a1e41eb624d023]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0x1e3a4a0dbcc6bba7, 0x384c924a02e73bb8]);
 
 /// The lane frame with a lane model that is not the default (the car 0.6 m right of the centre
 /// of a lane bending left, heading 0.05 rad off it), and the ego frame of older policies: both
@@ -165,4 +165,4 @@ fn the_lane_and_ego_frames_give_the_golden_hashes() {
 }
 
 /// Hashes of [`the_lane_and_ego_frames_give_the_golden_hashes`]: lane frame, ego frame.
-const GOLDEN_FRAMES: [u64; 2] = [0x5c7649cd1c75196a, 0x8c756aa9414c3791];
+const GOLDEN_FRAMES: [u64; 2] = [0x683dc85b790c725e, 0x8c756aa9414c3791];

@@ -69,15 +69,7 @@ fn step(weights: &AlignedBytes, image: SegmentationImage, mode: Mode) -> (Comman
     // Ego-frame knots, as the three-plan networks were trained with, and the wider limits the
     // lane change of these scenes was sized for (before the defaults moved inside the car
     // controller's ranges).
-    let limits = egodrive_shared::SafetyLimits {
-        max_decel: 6.0,
-        max_jerk: 12.0,
-        max_curvature: 0.25,
-        max_curvature_rate: 0.03,
-        max_lateral_accel: 5.0,
-        brake_jerk: 10.0,
-        ..Default::default()
-    };
+    let limits = support::wide_limits();
     let config = RuntimeConfig { trajectory: TrajectoryConfig::ego_frame(), limits, ..RuntimeConfig::default() };
     let mut rt = Runtime::new(weights, config).expect("the network loads");
     let mut cmd = Command::default();

@@ -139,3 +139,17 @@ pub fn command_hash(cmd: &egodrive_shared::Command) -> u64 {
     eat(&cmd.header.policy_id.to_le_bytes());
     h
 }
+
+/// Limits of a vehicle with wider ranges than the default's (the runtime's defaults before they
+/// moved inside the simulator's controller): scenes sized for them say so.
+pub fn wide_limits() -> egodrive_shared::SafetyLimits {
+    egodrive_shared::SafetyLimits {
+        max_decel: 6.0,
+        max_jerk: 12.0,
+        max_curvature: 0.25,
+        max_curvature_rate: 0.03,
+        max_lateral_accel: 5.0,
+        brake_jerk: 10.0,
+        ..Default::default()
+    }
+}

@@ -81,11 +81,10 @@ pub struct PpoConfig {
     /// Growth of the lateral outputs' exploration noise along the horizon, at the start of the
     /// run: knot k's lateral log σ is the initial log σ + growth·ln(k/6), so σ grows as
     /// (t/T)^growth. Why: reaching a lateral offset δ within time t takes a lateral
-    /// acceleration of about 2δ/t², so in the ego frame the same noise on every knot is a
-    /// plan whose first knots break the v²κ limit. The lane frame's placement already scales
-    /// the near knots (`KnotFrame::place`), and the presets leave this at 0; the variants are
-    /// in docs/exploration.md. Shapes a fresh network only (not an `init_policy` or a DAgger
-    /// fit). Default 0 (the same σ on every knot).
+    /// acceleration of about 2δ/t², so the same noise on every knot is a plan whose first
+    /// knots break the v²κ limit and the cage erases; grown this way (3) the cage keeps most of
+    /// every sampled plan (`bench exploration`). Shapes a fresh network only (not an
+    /// `init_policy` or a DAgger fit). Default 0 (the same σ on every knot).
     pub lateral_noise_growth: f32,
     /// log σ of the speed outputs at the start of the run, where it should differ from the
     /// lateral ones' (`initial_log_std`). Unset by default.
@@ -238,12 +237,13 @@ pub enum Preset {
     /// with the four ego inputs and three plans, fitted by DAgger from the sight-limited
     /// scripted expert, then PPO held near the fit.
     Quick,
-    /// PPO alone from the documented random initialisation, on the quick network with the
-    /// paper's image-only input and one plan: 120 updates, about 4 minutes on 2 cores.
+    /// PPO alone from the documented random initialisation: the quick network with the four
+    /// ego inputs, one plan of lane-relative knots, up to 450 updates, about 16 minutes on 2
+    /// cores.
     QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
-    /// steps (14–21 s on 2 cores), so the 10-trial quick study, two at a time, takes 85 s
-    /// (measured: README, the study's figures).
+    /// steps (27–37 s on 2 cores), so the 10-trial quick study, two at a time, takes 2 min
+    /// 38 s (measured: README, the study's figures).
     QuickTrial,
     /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
     Paper,
@@ -308,10 +308,10 @@ impl TrainConfig {
                     patience: 150,
                     beta: 1e-3,
                     noise_correlation: 0.9,
-                    // Exploration the cage keeps (`bench exploration`): noise smooth across
-                    // knots (the lane frame places each knot's offset only part of the way
-                    // near the car), quieter speeds.
+                    // Exploration the cage keeps (`bench exploration`): lateral noise growing
+                    // along the horizon and smooth across knots, quieter speeds.
                     knot_noise_length: 6.0,
+                    lateral_noise_growth: 3.0,
                     initial_speed_log_std: Some(-3.0),
                     // The simulator's reward charges what the cage changed (its intervention
                     // term), the corridor rule included.
