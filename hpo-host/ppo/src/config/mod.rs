@@ -238,7 +238,7 @@ pub enum Preset {
     /// scripted expert, then PPO held near the fit.
     Quick,
     /// PPO alone from the documented random initialisation: the quick network with the four
-    /// ego inputs, one plan of lane-relative knots, up to 450 updates, about 16 minutes on 2
+    /// ego inputs, one plan of lane-relative knots, up to 450 updates, about 17 minutes on 2
     /// cores.
     QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
