@@ -214,7 +214,8 @@ impl SafetyCage {
         // Stage 1: the speed profile alone.
         let mut kept = *knots;
         if violated.0 & LONGITUDINAL != 0 {
-            let ramp = knots.smoothed(v0, frame, &self.limits, cfg);
+            // Only the core's speeds are blended toward: the ramp alone, not the whole arc.
+            let ramp = Knots { lateral: knots.lateral, speed: knots.speed_core(v0, &self.limits, cfg).1 };
             let blended = |lambda: f32| build(knots.blend_speed(&ramp, lambda));
             kept = self.bisect(blended, |t| ok(t, LONGITUDINAL), violated, *frame).ok_or(violated)?.knots;
         }

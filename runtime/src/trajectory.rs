@@ -70,7 +70,7 @@ impl Knots {
 
     /// The speeds' least-squares constant-acceleration ramp from `v0`, kept a margin inside
     /// `limits`: the ramp's knot speeds and how far along each knot lies.
-    fn speed_core(
+    pub(crate) fn speed_core(
         &self,
         v0: f32,
         limits: &SafetyLimits,
