@@ -10,6 +10,9 @@ export EGODRIVE_REQUIRE_POSTGRES=1
 # The report's ANOVA cross-check runs statsmodels from the venv setup.sh made.
 export EGODRIVE_PYTHON="$PWD/target/pyenv/bin/python"
 
+# No incremental caches: CI builds once, and they cost gigabytes of its disk.
+export CARGO_INCREMENTAL=0
+
 step() { printf '\n==> %s\n' "$*"; }
 
 step "format and lints"
@@ -59,5 +62,9 @@ cp runtime/tests/fixtures/golden-small.policy "$corpus/"
 (cd shared && RUSTC_BOOTSTRAP=1 cargo fuzz run weight_file "$corpus" -- \
   -max_total_time="${FUZZ_SECONDS:-60}" -max_len=200000 -print_final_stats=1 2>&1 | tail -n 4)
 rm -rf "$corpus"
+
+step "disk: what the build left in target/"
+du -sh target 2>/dev/null || true
+df -h . | tail -n 1
 
 step "all checks passed"
