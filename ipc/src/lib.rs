@@ -25,11 +25,12 @@ pub mod shutdown;
 use core::fmt;
 use core::str::FromStr;
 
-use egodrive_shared::{CameraModel, SafetyLimits, TrajectoryConfig};
+/// What the runtime must be configured with besides its weights; travels with every policy
+/// so the node runs exactly the trainer's runtime.
+pub use egodrive_shared::RuntimeSettings;
 use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use serde::{Deserialize, Serialize};
 
 pub use payload::{
     CommandV1, ControlV1, Frame, NoiseV1, ObservationV1, PolicyHeaderV1, RawFrameV1, RawReplyV1, StepResultV1,
@@ -203,18 +204,6 @@ pub enum Wake {
     Node,
     /// New commands, step results or observations for the trainer.
     Trainer,
-}
-
-/// What the runtime must be configured with besides its weights; travels with every policy
-/// so the node runs exactly the trainer's runtime.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct RuntimeSettings {
-    /// Action scaling and knot timing.
-    pub trajectory: TrajectoryConfig,
-    /// Safety-cage limits.
-    pub limits: SafetyLimits,
-    /// Camera model of the images.
-    pub camera: CameraModel,
 }
 
 type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;

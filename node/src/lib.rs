@@ -35,6 +35,14 @@ pub mod stepper;
 pub mod watchdog;
 
 pub use options::{NodeError, NodeOptions, NodeStats, NoiseSource};
+
+/// The runtime settings a weight file records as what its policy was trained with; `None`
+/// when it records none (weight format before 4) or does not parse (the runtime then refuses
+/// it with the reason).
+pub fn recorded_settings(weights: &[u8]) -> Option<egodrive_ipc::RuntimeSettings> {
+    let aligned = egodrive_shared::weights::AlignedBytes::from_slice(weights);
+    egodrive_shared::WeightFile::parse(aligned.as_bytes()).ok()?.header().settings
+}
 pub use ports::NodePorts;
 pub use serve::{Exit, run, serve_policy};
 pub use state::NodeState;

@@ -32,9 +32,19 @@ struct Cli {
     /// iceoryx2 domain: only processes of the same domain see each other.
     #[arg(long, default_value = "default")]
     domain: String,
-    /// Weight file to start with (default settings); otherwise wait for the policy service.
+    /// Weight file to start with, run with the runtime settings it records as trained with
+    /// (a file of weight format before 4 records none: then the runtime's defaults, with a
+    /// warning); otherwise wait for the policy service, whose policies carry their settings.
     #[arg(long)]
     policy: Option<PathBuf>,
+    /// The vehicle's controller ranges, a TOML file of the keys of the simulator's
+    /// `[sim.controller]` table (min_speed, max_speed, min_accel, max_accel, max_lateral_accel,
+    /// max_jerk, max_curvature, max_dkappa_ds, …; missing keys keep their defaults). A policy
+    /// whose safety limits allow more than these is refused: at start-up the node exits with
+    /// an error naming the limit; a policy sent later is refused and the previous one kept.
+    /// Default: the simulator's default controller (DESIGN §5).
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
     /// Blocking or busy-poll waiting.
     #[arg(long, value_enum, default_value_t = WaitArg::Blocking)]
     wait: WaitArg,
@@ -59,9 +69,21 @@ fn run(cli: Cli) -> Result<()> {
         NoiseArg::Trainer => NoiseSource::Trainer,
     };
     opts.deadline = Duration::from_millis(cli.deadline_ms.max(1));
+    if let Some(path) = &cli.vehicle {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        opts.vehicle = toml::from_str(&text).with_context(|| format!("in {}", path.display()))?;
+    }
     let initial = match &cli.policy {
         Some(p) => {
-            Some((std::fs::read(p).with_context(|| format!("reading {}", p.display()))?, RuntimeSettings::default()))
+            let weights = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            let settings = egodrive_node::recorded_settings(&weights).unwrap_or_else(|| {
+                log::warn!(
+                    "{} records no runtime settings (weight format before 4): running it with the runtime's defaults",
+                    p.display()
+                );
+                RuntimeSettings::default()
+            });
+            Some((weights, settings))
         }
         None => None,
     };

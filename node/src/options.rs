@@ -4,6 +4,8 @@ use std::time::Duration;
 
 use egodrive_ipc::{Domain, IpcError, WaitMode};
 use egodrive_runtime::LoadError;
+use egodrive_shared::ControllerLimits;
+use egodrive_shared::vehicle::LimitOutside;
 
 /// Where the node's sampling noise comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,16 +27,21 @@ pub struct NodeOptions {
     pub deadline: Duration,
     /// Deterministic or the trainer's noise.
     pub noise: NoiseSource,
+    /// The vehicle's acceptance ranges: a policy whose safety limits allow more is refused
+    /// (DESIGN §5: the runtime's limits sit inside the vehicle's). Default: the simulator's
+    /// default controller.
+    pub vehicle: ControllerLimits,
 }
 
 impl NodeOptions {
-    /// Defaults for `domain`: blocking, 200 ms deadline, deterministic.
+    /// Defaults for `domain`: blocking, 200 ms deadline, deterministic, the default vehicle.
     pub fn new(domain: Domain) -> Self {
         Self {
             domain,
             wait: WaitMode::Blocking,
             deadline: Duration::from_millis(200),
             noise: NoiseSource::Deterministic,
+            vehicle: ControllerLimits::default(),
         }
     }
 }
@@ -48,6 +55,9 @@ pub enum NodeError {
     /// The start-up weights were refused.
     #[error("the runtime refused the policy: {0}")]
     Policy(LoadError),
+    /// The start-up policy's safety limits allow more than the vehicle accepts.
+    #[error("refusing the policy: {0}")]
+    LimitsOutsideVehicle(LimitOutside),
 }
 
 /// An iceoryx2 error of `what`, as a node error.

@@ -4,7 +4,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use egodrive_ipc::{Ipc, MAX_AGENTS, NoiseV1, PolicyHeaderV1, RuntimeSettings, WaitMode};
-use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_runtime::{Mode, Runtime};
 use egodrive_shared::weights::AlignedBytes;
 use iceoryx2::prelude::*;
 
@@ -197,10 +197,6 @@ fn new_policy(ports: &NodePorts) -> Result<Option<Exit>, NodeError> {
         .map(|s| Exit::NewPolicy(*s.user_header(), s.payload().to_vec())))
 }
 
-fn runtime_config(s: &RuntimeSettings) -> RuntimeConfig {
-    RuntimeConfig { trajectory: s.trajectory, limits: s.limits, camera: s.camera }
-}
-
 /// Runs the node: serves `initial` weights (sequence 0) if given, otherwise waits for the
 /// policy service; takes every new policy between steps; returns when `stop` is set.
 pub fn run(
@@ -223,8 +219,16 @@ pub fn run(
             }
             continue;
         };
+        if let Err(e) = opts.vehicle.admits(&settings.limits) {
+            if good.is_none() && seq == 0 {
+                return Err(NodeError::LimitsOutsideVehicle(e));
+            }
+            log::error!("policy {seq} refused ({e}); keeping the previous one");
+            current = good.clone();
+            continue;
+        }
         let aligned = AlignedBytes::from_slice(&bytes);
-        let runtime = match Runtime::new(aligned.as_bytes(), runtime_config(&settings)) {
+        let runtime = match Runtime::new(aligned.as_bytes(), settings) {
             Ok(rt) => rt,
             Err(e) if good.is_none() && seq == 0 => return Err(NodeError::Policy(e)),
             Err(e) => {

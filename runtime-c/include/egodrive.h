@@ -150,6 +150,10 @@ enum EgodriveStatus
    */
   EGODRIVE_STATUS_WEIGHTS_NON_FINITE = 22,
   /**
+   * Weight file: the runtime settings it records are not usable.
+   */
+  EGODRIVE_STATUS_WEIGHTS_BAD_SETTINGS = 23,
+  /**
    * Config: the trajectory config has a non-finite or non-positive value, or a lateral
    * frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
    */

@@ -51,6 +51,8 @@ pub enum EgodriveStatus {
     WeightsMisaligned = 21,
     /// Weight file: a parameter is NaN or infinite.
     WeightsNonFinite = 22,
+    /// Weight file: the runtime settings it records are not usable.
+    WeightsBadSettings = 23,
     /// Config: the trajectory config has a non-finite or non-positive value, or a lateral
     /// frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
     TrajectoryConfig = 30,
@@ -78,6 +80,7 @@ impl From<LoadError> for EgodriveStatus {
                 WeightError::TensorPlacement { .. } => Self::WeightsTensorPlacement,
                 WeightError::Misaligned => Self::WeightsMisaligned,
                 WeightError::NonFinite { .. } => Self::WeightsNonFinite,
+                WeightError::BadSettings => Self::WeightsBadSettings,
             },
             LoadError::TrajectoryConfig => Self::TrajectoryConfig,
             LoadError::SafetyLimits => Self::SafetyLimits,
@@ -88,7 +91,7 @@ impl From<LoadError> for EgodriveStatus {
 
 impl EgodriveStatus {
     /// Every code, in numeric order.
-    const ALL: [EgodriveStatus; 22] = [
+    const ALL: [EgodriveStatus; 23] = [
         Self::Ok,
         Self::NullPointer,
         Self::Misaligned,
@@ -108,6 +111,7 @@ impl EgodriveStatus {
         Self::WeightsTensorPlacement,
         Self::WeightsMisaligned,
         Self::WeightsNonFinite,
+        Self::WeightsBadSettings,
         Self::TrajectoryConfig,
         Self::SafetyLimits,
         Self::Camera,
@@ -140,6 +144,7 @@ impl EgodriveStatus {
             Self::WeightsTensorPlacement => c"a tensor is misplaced in the data region",
             Self::WeightsMisaligned => c"weight bytes must start on a 16-byte boundary",
             Self::WeightsNonFinite => c"a tensor holds a non-finite value",
+            Self::WeightsBadSettings => c"weight file records runtime settings that are not usable",
             Self::TrajectoryConfig => {
                 c"trajectory config has a non-finite or non-positive value, or an unknown lateral frame"
             }

@@ -119,6 +119,6 @@ fn every_status_code_has_its_own_message() {
         assert!(!m.is_empty());
         seen.insert(m);
     }
-    // 22 codes, each its own text, and one text for every unknown code.
-    assert_eq!(seen.len(), 23);
+    // 23 codes, each its own text, and one text for every unknown code.
+    assert_eq!(seen.len(), 24);
 }

@@ -2,8 +2,8 @@
 
 use egodrive_shared::dims::{ACTION_DIM, MAX_PLANS};
 use egodrive_shared::{
-    CameraModel, Command, CommandHeader, MESSAGE_VERSION, Observation, PolicyOutput, SafetyLimits, SafetyReport,
-    SafetyRule, Trajectory, TrajectoryConfig, WeightError, WeightFile,
+    Command, CommandHeader, MESSAGE_VERSION, Observation, PolicyOutput, SafetyReport, SafetyRule, Trajectory,
+    WeightError, WeightFile,
 };
 
 use crate::policy::{Forward, Policy, Scratch, drawn_plan};
@@ -12,16 +12,10 @@ use crate::safety::{Outcome, SafetyCage};
 /// ½·ln(2π), the Gaussian log-density's constant.
 const HALF_LN_TAU: f32 = 0.918_938_5;
 
-/// Everything the runtime is configured with besides its weights.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RuntimeConfig {
-    /// Action scaling and knot timing.
-    pub trajectory: TrajectoryConfig,
-    /// Safety-cage limits.
-    pub limits: SafetyLimits,
-    /// Camera model of incoming images.
-    pub camera: CameraModel,
-}
+/// Everything the runtime is configured with besides its weights: the shared
+/// [`RuntimeSettings`](egodrive_shared::RuntimeSettings), which a weight file records as what
+/// its policy was trained with ([`WeightHeader::settings`](egodrive_shared::WeightHeader)).
+pub type RuntimeConfig = egodrive_shared::RuntimeSettings;
 
 /// How the action is chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]

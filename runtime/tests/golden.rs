@@ -92,6 +92,33 @@ fn the_version_2_fixture_gives_the_hashes_pinned_before_plans() {
     assert_eq!(cases.each_ref().map(|(c, _)| command_hash(c)), GOLDEN_SMALL_V2);
 }
 
+/// The version-3 file (committed before recorded settings) still gives the hashes pinned
+/// before them, policy id included, and records no settings.
+#[test]
+fn the_version_3_fixture_gives_the_hashes_pinned_before_recorded_settings() {
+    let old = egodrive_shared::weights::AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v3.policy"));
+    assert_eq!(egodrive_shared::WeightFile::parse(old.as_bytes()).unwrap().header().settings, None);
+    let cases = [
+        run(&old, None, 10.0, Mode::Deterministic),
+        run(&old, None, 10.0, Mode::Sampled(noise())),
+        run(&old, Some((9.0, 0.0)), 15.0, Mode::Deterministic),
+    ];
+    assert_eq!(cases.each_ref().map(|(c, _)| command_hash(c)), GOLDEN_SMALL_V3);
+    // The version-4 file of the same weights drives bit for bit the same; only the policy id
+    // (its CRC) differs.
+    let new = egodrive_shared::weights::AlignedBytes::from_slice(FIXTURE);
+    for ((mut a, _), (scene, speed, mode)) in cases.into_iter().zip([
+        (None, 10.0, Mode::Deterministic),
+        (None, 10.0, Mode::Sampled(noise())),
+        (Some((9.0, 0.0)), 15.0, Mode::Deterministic),
+    ]) {
+        let (mut b, _) = run(&new, scene, speed, mode);
+        assert_ne!(a.header.policy_id, b.header.policy_id);
+        (a.header.policy_id, b.header.policy_id) = (0, 0);
+        assert_eq!(command_hash(&a), command_hash(&b));
+    }
+}
+
 /// A network that also reads the ego state gives fixed bits too.
 #[test]
 fn a_network_with_ego_inputs_gives_the_golden_hashes() {
@@ -119,21 +146,24 @@ fn paper_network_gives_the_golden_hashes() {
 }
 
 /// Hashes of the ego-input network's commands at 4 and 10 m/s.
-const GOLDEN_EGO: [u64; 2] = [0x3c5032ab94d1c475, 0xad608386ca33281c];
+const GOLDEN_EGO: [u64; 2] = [0x3f5ff9ada6b28e1c, 0x246e1cfc467fa2f5];
 /// Hashes of the small-fixture commands, pinned on x86_64 and checked everywhere else. Re-pinned
 /// on 2026-12-25 for issue #48: the observation carries a lane model (message version 2), the
 /// knots are lane-relative by default (lateral range 4.5 m), the lane frame repairs speeds and
 /// offsets one after the other, and the default safety limits moved inside the car
 /// controller's ranges (jerk 3.6, curvature 0.18, v²κ 3.6); every hash below changed with it.
-const GOLDEN_SMALL: [u64; 3] = [0x0780f968d27c2139, 0xcfac1fb1a90561f8, 0x388d5005b75d514a];
+const GOLDEN_SMALL: [u64; 3] = [0x116400de44ba083b, 0x6577d92a3f51c25a, 0x18bae44a213a749c];
+/// The same for the version-3 file of the same weights, pinned before version 4 (settings).
+const GOLDEN_SMALL_V3: [u64; 3] = [0x0780f968d27c2139, 0xcfac1fb1a90561f8, 0x388d5005b75d514a];
 /// The same for the version-2 file of the same weights, pinned before version 3 (plans).
 const GOLDEN_SMALL_V2: [u64; 3] = [0xb5a657f9931b956d, 0x1a0f6879e00125ec, 0x7ef51d2e46f10962];
 /// The same for the version-1 file of the same weights, pinned before version 2.
 const GOLDEN_SMALL_V1: [u64; 3] = [0xdc84131ac2e0348c, 0x7849a38d7ad2b4ed, 0x8ec2725501b1ac2b];
-/// (Every golden hash includes the policy id, the file's CRC, which format version 3 changed.)
+/// (Every golden hash includes the policy id, the file's CRC, which format versions 3 and 4
+/// changed.)
 /// CRC of the generated paper-size weight file, and the hashes of its commands (the second
 /// brakes for the car 25 m ahead since the cage sweeps the bumper line pixel by pixel).
-const GOLDEN_PAPER: (u32, [u64; 2]) = (0xf354d229, [0x1e3a4a0dbcc6bba7, 0x384c924a02e73bb8]);
+const GOLDEN_PAPER: (u32, [u64; 2]) = (0x02e69038, [0x2be76e8cf5f35ec5, 0xae7cb8bd76cb00ce]);
 
 /// The lane frame with a lane model that is not the default (the car 0.6 m right of the centre
 /// of a lane bending left, heading 0.05 rad off it), and the ego frame of older policies: both
@@ -165,4 +195,4 @@ fn the_lane_and_ego_frames_give_the_golden_hashes() {
 }
 
 /// Hashes of [`the_lane_and_ego_frames_give_the_golden_hashes`]: lane frame, ego frame.
-const GOLDEN_FRAMES: [u64; 2] = [0x683dc85b790c725e, 0x8c756aa9414c3791];
+const GOLDEN_FRAMES: [u64; 2] = [0x21f1fce706eafac0, 0x3f6e2118d3ea55d3];

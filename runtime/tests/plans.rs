@@ -43,7 +43,8 @@ fn three_plans(scores: [f32; 3]) -> AlignedBytes {
             (spec.kind, values)
         })
         .collect();
-    let meta = PolicyMetadata { run_id: "three-plans".into(), seed: 0, update: 0, hyperparameters: vec![] };
+    let meta =
+        PolicyMetadata { run_id: "three-plans".into(), seed: 0, update: 0, hyperparameters: vec![], settings: None };
     let bytes = encode(&shape, &meta, |kind| {
         tensors.iter().find(|(k, _)| *k == kind).map(|(_, v)| v.as_slice()).unwrap_or(&[])
     })

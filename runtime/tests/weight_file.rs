@@ -66,8 +66,8 @@ fn a_flipped_bit_is_refused_by_the_crc() {
 #[test]
 fn another_version_is_refused() {
     let mut b = fixture().to_vec();
-    b[8..12].copy_from_slice(&4u32.to_le_bytes());
-    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(4)));
+    b[8..12].copy_from_slice(&5u32.to_le_bytes());
+    assert_eq!(parse(&b), Err(WeightError::UnsupportedVersion(5)));
     let mut b = fixture().to_vec();
     b[0] = b'X';
     assert_eq!(parse(&b), Err(WeightError::BadMagic));
@@ -84,7 +84,7 @@ fn a_version_1_file_is_read_as_an_image_only_network() {
     assert_eq!(u32::from_le_bytes(new[8..12].try_into().unwrap()), egodrive_shared::weights::FORMAT_VERSION);
     assert_eq!(*old_file.shape(), SMALL);
     assert_eq!(old_file.shape().ego_inputs, 0);
-    assert_eq!(old_file.header(), new_file.header());
+    assert_eq!(old_file.header(), &without_settings(new_file.header()));
     for spec in SMALL.tensors() {
         assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
     }
@@ -99,10 +99,58 @@ fn a_version_2_file_is_read_as_a_network_of_one_plan() {
     let (old_file, new) = (WeightFile::parse(&old).expect("version 2 loads"), fixture());
     let new_file = WeightFile::parse(&new).unwrap();
     assert_eq!(old_file.shape().plans, 1);
-    assert_eq!(old_file.header(), new_file.header());
+    assert_eq!(old_file.header(), &without_settings(new_file.header()));
     for spec in SMALL.tensors() {
         assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
     }
+}
+
+/// `header` as a file before version 4 states it: no recorded settings.
+fn without_settings(header: &egodrive_shared::WeightHeader) -> egodrive_shared::WeightHeader {
+    egodrive_shared::WeightHeader { settings: None, ..header.clone() }
+}
+
+/// A file written before recorded settings (format version 3, committed as it was) still
+/// loads, recording none, with the very header and tensors the current file holds otherwise.
+#[test]
+fn a_version_3_file_is_read_as_recording_no_settings() {
+    let old = AlignedBytes::from_slice(include_bytes!("fixtures/golden-small-v3.policy"));
+    assert_eq!(u32::from_le_bytes(old[8..12].try_into().unwrap()), 3);
+    let (old_file, new) = (WeightFile::parse(&old).expect("version 3 loads"), fixture());
+    let new_file = WeightFile::parse(&new).unwrap();
+    assert_eq!(old_file.header().settings, None);
+    assert_eq!(new_file.header().settings, Some(egodrive_shared::RuntimeSettings::default()));
+    assert_eq!(old_file.header(), &without_settings(new_file.header()));
+    for spec in SMALL.tensors() {
+        assert_eq!(old_file.tensor(spec.kind), new_file.tensor(spec.kind), "{:?}", spec.kind);
+    }
+}
+
+/// The settings a file records survive a round trip; `restamp` changes them and nothing else;
+/// settings no runtime could use are a refused file.
+#[test]
+fn recorded_settings_round_trip_and_unusable_ones_are_refused() {
+    use egodrive_shared::weights::restamp;
+    use egodrive_shared::{LateralFrame, RuntimeSettings, TrajectoryConfig};
+    let new = fixture();
+    let file = WeightFile::parse(&new).unwrap();
+    let ego = RuntimeSettings { trajectory: TrajectoryConfig::ego_frame(), ..RuntimeSettings::default() };
+    let stamped = AlignedBytes::from_slice(&restamp(&file, Some(ego)).unwrap());
+    let again = WeightFile::parse(&stamped).unwrap();
+    assert_eq!(again.header().settings, Some(ego));
+    assert_eq!(&without_settings(again.header()), &without_settings(file.header()));
+    for spec in SMALL.tensors() {
+        assert_eq!(again.tensor(spec.kind), file.tensor(spec.kind), "{:?}", spec.kind);
+    }
+    let mut bad = ego;
+    bad.limits.max_jerk = f32::NAN;
+    let b = AlignedBytes::from_slice(&restamp(&file, Some(bad)).unwrap());
+    assert_eq!(parse(&b), Err(WeightError::BadSettings));
+    let mut bad = ego;
+    bad.trajectory.lateral_frame = LateralFrame(7);
+    // A frame without a name is written as one no reader knows: the header does not decode.
+    let b = AlignedBytes::from_slice(&restamp(&file, Some(bad)).unwrap());
+    assert!(matches!(parse(&b), Err(WeightError::HeaderDecode | WeightError::BadSettings)), "{:?}", parse(&b).err());
 }
 
 /// Several plans widen the mean head alone: each plan's 12 outputs, then a score each.

@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::camera::CameraModel;
+
 /// The frame of the knots' lateral offsets (DESIGN §3). A `u32` underneath, not a Rust enum:
 /// the C interface passes it in a struct, and a value C writes that no variant has must be a
 /// refused config, not undefined behaviour.
@@ -191,4 +193,19 @@ impl SafetyLimits {
         .iter()
         .all(|v| v.is_finite() && *v > 0.0)
     }
+}
+
+/// Everything the runtime is configured with besides its weights: what a policy was trained
+/// with, so that whoever runs it runs the trainer's runtime. The weight file records it
+/// (format version 4, [`WeightHeader::settings`](crate::weights::WeightHeader::settings)),
+/// and the trainer sends it beside the weights over IPC.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSettings {
+    /// Action scaling, knot timing and the knots' lateral frame.
+    pub trajectory: TrajectoryConfig,
+    /// Safety-cage limits.
+    pub limits: SafetyLimits,
+    /// Camera model of the images.
+    pub camera: CameraModel,
 }

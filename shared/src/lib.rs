@@ -11,7 +11,10 @@
 //! - [`weights`]: the weight-file format; [`WeightFile::parse`] validates in place without
 //!   std, encoding is behind the `std` feature;
 //! - [`config`]: trajectory scaling ([`TrajectoryConfig`]) and safety limits
-//!   ([`SafetyLimits`]) with documented defaults;
+//!   ([`SafetyLimits`]) with documented defaults, and the [`RuntimeSettings`] a policy was
+//!   trained with, which its weight file records;
+//! - [`vehicle`]: the car controller's acceptance ranges ([`ControllerLimits`]) and the check
+//!   that a runtime's safety limits sit inside them;
 //! - [`camera`]: the pinhole [`CameraModel`] the simulator renders with and the safety cage
 //!   maps pixels to the ground with.
 //!
@@ -35,14 +38,16 @@ pub mod dims;
 pub mod messages;
 pub mod network;
 pub mod palette;
+pub mod vehicle;
 pub mod weights;
 
 pub use camera::CameraModel;
-pub use config::{LateralFrame, SafetyLimits, TrajectoryConfig};
+pub use config::{LateralFrame, RuntimeSettings, SafetyLimits, TrajectoryConfig};
 pub use messages::{
     Command, CommandHeader, EgoState, LaneModel, MESSAGE_VERSION, Observation, ObservationHeader, PolicyOutput,
     SafetyFlags, SafetyReport, SafetyRule, SegmentationImage, Trajectory, TrajectoryPoint,
 };
 pub use network::{NetworkShape, TensorKind};
 pub use palette::Class;
+pub use vehicle::ControllerLimits;
 pub use weights::{WeightError, WeightFile, WeightHeader};

@@ -12,7 +12,7 @@
 //! assert_eq!(config.decision_dt(), 0.1);
 //! ```
 
-use egodrive_shared::{CameraModel, SafetyLimits, TrajectoryConfig};
+use egodrive_shared::{CameraModel, TrajectoryConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, Rule};
@@ -243,74 +243,9 @@ impl Default for VehicleParams {
     }
 }
 
-/// The car controller's acceptance ranges (after Apollo's trajectory checker, DESIGN §5).
-/// They deliberately differ from the runtime's safety limits.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControllerLimits {
-    /// Lowest point speed, m/s. Default −0.1.
-    pub min_speed: f32,
-    /// Highest point speed, m/s. Default 40.
-    pub max_speed: f32,
-    /// Lowest point acceleration, m/s². Default −4.5.
-    pub min_accel: f32,
-    /// Highest point acceleration, m/s². Default 4.
-    pub max_accel: f32,
-    /// Largest lateral acceleration v²|κ|, m/s². Default 4.
-    pub max_lateral_accel: f32,
-    /// Largest |jerk|, m/s³. Default 4.
-    pub max_jerk: f32,
-    /// Largest |curvature|, 1/m. Default 0.2.
-    pub max_curvature: f32,
-    /// Largest |dκ/ds|, 1/m². Default 0.02.
-    pub max_dkappa_ds: f32,
-    /// Largest distance of point 0 from the ego pose, m. Default 0.5.
-    pub max_start_offset: f32,
-    /// Largest |heading| of point 0 relative to the ego heading, rad. Default 0.2.
-    pub max_start_heading: f32,
-    /// Largest |speed of point 0 − ego speed|, m/s. Default 1.0.
-    pub max_start_speed_error: f32,
-}
-
-impl Default for ControllerLimits {
-    fn default() -> Self {
-        Self {
-            min_speed: -0.1,
-            max_speed: 40.0,
-            min_accel: -4.5,
-            max_accel: 4.0,
-            max_lateral_accel: 4.0,
-            max_jerk: 4.0,
-            max_curvature: 0.2,
-            max_dkappa_ds: 0.02,
-            max_start_offset: 0.5,
-            max_start_heading: 0.2,
-            max_start_speed_error: 1.0,
-        }
-    }
-}
-
-impl ControllerLimits {
-    /// Safety limits a margin inside these ranges: what a deployment's cage uses when it
-    /// feeds this controller, so that every plan the cage lets through or repairs is one the
-    /// controller accepts (the cage has no start-pose rules: it plans from the ego pose).
-    /// Everything the controller does not constrain is taken from `base`.
-    pub fn safety_limits_within(&self, base: SafetyLimits) -> SafetyLimits {
-        const MARGIN: f32 = 0.9;
-        SafetyLimits {
-            max_speed: base.max_speed.min(MARGIN * self.max_speed),
-            max_accel: base.max_accel.min(MARGIN * self.max_accel),
-            max_decel: base.max_decel.min(MARGIN * -self.min_accel),
-            max_jerk: base.max_jerk.min(MARGIN * self.max_jerk),
-            max_curvature: base.max_curvature.min(MARGIN * self.max_curvature),
-            max_curvature_rate: base.max_curvature_rate.min(MARGIN * self.max_dkappa_ds),
-            max_lateral_accel: base.max_lateral_accel.min(MARGIN * self.max_lateral_accel),
-            brake_jerk: base.brake_jerk.min(MARGIN * self.max_jerk),
-            mrm_decel: base.mrm_decel.min(MARGIN * -self.min_accel),
-            ..base
-        }
-    }
-}
+/// The car controller's acceptance ranges: the vehicle's, shared with the node that checks a
+/// runtime's limits against them ([`ControllerLimits::admits`]).
+pub use egodrive_shared::ControllerLimits;
 
 /// Gains of the controller's pure-pursuit steering and PI speed loop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -312,7 +312,10 @@ fn serve(
         max_steps,
     };
     let stats = egodrive_sim::serve::serve(config, &opts, stop)?;
-    println!("served {} steps ({} agent-steps missed, {} resets)", stats.steps, stats.missed, stats.resets);
+    println!(
+        "served {} steps ({} agent-steps missed, {} resets, {} commands rejected by the controller)",
+        stats.steps, stats.missed, stats.resets, stats.rejected
+    );
     Ok(())
 }
 

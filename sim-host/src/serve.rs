@@ -72,6 +72,9 @@ pub struct ServeStats {
     pub missed: u64,
     /// Resets performed on request.
     pub resets: u64,
+    /// Commands that arrived in time and that the car controller rejected (outside its ranges;
+    /// a missed step's empty command is counted in `missed`, not here).
+    pub rejected: u64,
 }
 
 fn iox<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl FnOnce(E) -> ServeError {
@@ -196,6 +199,8 @@ pub fn serve(config: SimConfig, opts: &ServeOptions, stop: &AtomicBool) -> Resul
             std::thread::sleep(left);
         }
         let steps = env.step(&filled)?;
+        stats.rejected +=
+            steps.iter().zip(&missed).filter(|(st, missed)| !**missed && !st.controller.is_accepted()).count() as u64;
         for (i, st) in steps.iter().enumerate() {
             let frame = Frame { tick, reset_id, agent: i as u32 };
             let sample = step_pub.loan_uninit().map_err(iox("step loan"))?;

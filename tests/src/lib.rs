@@ -23,7 +23,8 @@ pub fn host_policy(shape: &NetworkShape, seed: u64) -> AlignedBytes {
             (spec.kind, (0..spec.len()).map(|_| rng.random_range(-bound..bound)).collect())
         })
         .collect();
-    let meta = PolicyMetadata { run_id: format!("host-{seed}"), seed, update: 0, hyperparameters: vec![] };
+    let meta =
+        PolicyMetadata { run_id: format!("host-{seed}"), seed, update: 0, hyperparameters: vec![], settings: None };
     let bytes =
         encode(shape, &meta, |k| tensors.iter().find(|(t, _)| *t == k).map_or(&[][..], |(_, v)| v)).expect("encodes");
     AlignedBytes::from_slice(&bytes)

@@ -385,3 +385,69 @@ fn issue52_the_readme_python_lines_are_the_snippet_the_test_runs() {
         assert!(snippet.lines().any(|l| l.trim() == line), "README line not in scripts/hil_snippet.py: {line}");
     }
 }
+
+/// The shipped policy, whose weight file records the settings it was trained with.
+fn shipped_policy() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../policies/three-plan-30m.policy")
+}
+
+/// Issue #52: the shipped policy over `serve` + `egodrive-node` for 1,000 lock-step decisions.
+/// The node runs it with the limits its weight file records (inside the vehicle's), so the
+/// car controller rejects none of its commands.
+#[test]
+fn issue52_the_shipped_policy_over_the_node_is_never_rejected() {
+    let d = domain("shipped");
+    let config = d.config().unwrap();
+    let observer = Services::open(&d, Role::Observer).unwrap();
+    let mut node = Proc(
+        node_command(&d, &shipped_policy(), 1000).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("node"),
+    );
+    // The node publishes its first command only when observations come: wait for it to be
+    // alive, so lock-step waits for it from step 0.
+    let started = Instant::now();
+    while peers::alive(&config, Role::Node) == 0 {
+        assert!(started.elapsed() < Duration::from_secs(30), "the node never came up");
+        if let Some(status) = node.0.try_wait().unwrap() {
+            let mut err = String::new();
+            node.0.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+            panic!("the node exited: {status}\n{err}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(observer);
+    let mut sim = Proc(
+        sim_command(&d, 1, "lock-step").args(["--max-steps", "1000"]).stdout(Stdio::piped()).spawn().expect("sim"),
+    );
+    let (status, _, out) = exit_within(&mut sim.0, Duration::from_secs(600), "the sim after 1,000 steps");
+    assert!(status.success(), "sim: {status}\n{out}");
+    assert!(
+        out.contains("served 1000 steps (0 agent-steps missed, 0 resets, 0 commands rejected by the controller)"),
+        "sim summary: {out}"
+    );
+}
+
+/// Issue #52: a node given a policy whose recorded limits allow more than the vehicle accepts
+/// refuses to start, and says which limit and which range.
+#[test]
+fn issue52_a_node_refuses_a_policy_looser_than_the_vehicle() {
+    let d = domain("loose");
+    let weights = std::fs::read(shipped_policy()).unwrap();
+    let aligned = egodrive_shared::weights::AlignedBytes::from_slice(&weights);
+    let file = egodrive_shared::WeightFile::parse(aligned.as_bytes()).unwrap();
+    let mut settings = file.header().settings.expect("the shipped policy records its settings");
+    settings.limits.max_jerk = 12.0;
+    let loose = egodrive_shared::weights::restamp(&file, Some(settings)).unwrap();
+    let path = std::env::temp_dir().join(format!("egodrive-hil-{d}-loose.policy"));
+    std::fs::write(&path, loose).unwrap();
+    let out = node_command(&d, &path, 200).output().expect("node");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the node started with jerk 12 against the vehicle's 4: {err}");
+    assert!(err.contains("max_jerk = 12") && err.contains("controller.max_jerk = 4"), "node error: {err}");
+    // The same limits against a vehicle that accepts them: the node starts (and is stopped).
+    let vehicle = std::env::temp_dir().join(format!("egodrive-hil-{d}-vehicle.toml"));
+    std::fs::write(&vehicle, "max_jerk = 15.0\n").unwrap();
+    let mut node = Proc(node_command(&d, &path, 200).arg("--vehicle").arg(&vehicle).spawn().expect("node"));
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(node.0.try_wait().unwrap().is_none(), "the node exited with a vehicle that accepts its limits");
+    let _ = std::fs::remove_file(&path);
+}

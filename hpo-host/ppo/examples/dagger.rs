@@ -125,7 +125,13 @@ fn short_sighted(sight: f32, cruise: f32) -> BaselineConfig {
 }
 
 fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, Error> {
-    let meta = PolicyMetadata { run_id: "dagger".into(), seed: cfg.seed, update: it as u32, hyperparameters: vec![] };
+    let meta = PolicyMetadata {
+        run_id: "dagger".into(),
+        seed: cfg.seed,
+        update: it as u32,
+        hyperparameters: vec![],
+        settings: Some(cfg.runtime_settings()),
+    };
     Ok(model.valid().to_weight_file(&cfg.network, &meta).map_err(|e| format!("{e:?}"))?)
 }
 
@@ -340,6 +346,7 @@ fn widen(file: &egodrive_shared::WeightFile<'_>, shape: &NetworkShape) -> Result
         seed: header.seed,
         update: header.update,
         hyperparameters: vec![],
+        settings: header.settings,
     };
     Ok(egodrive_shared::weights::encode(shape, &meta, |kind| match kind {
         ActorMeanWeight => &weight,

@@ -63,6 +63,7 @@ fn main() -> Result<(), Error> {
         seed: header.seed,
         update: header.update,
         hyperparameters: vec![],
+        settings: header.settings,
     };
     std::fs::write(
         out,

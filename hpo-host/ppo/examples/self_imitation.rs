@@ -62,8 +62,13 @@ struct Pending {
 }
 
 fn export(model: &ActorCritic, cfg: &TrainConfig, it: usize) -> Result<Vec<u8>, Error> {
-    let meta =
-        PolicyMetadata { run_id: "self-imitation".into(), seed: cfg.seed, update: it as u32, hyperparameters: vec![] };
+    let meta = PolicyMetadata {
+        run_id: "self-imitation".into(),
+        seed: cfg.seed,
+        update: it as u32,
+        hyperparameters: vec![],
+        settings: Some(cfg.runtime_settings()),
+    };
     Ok(model.valid().to_weight_file(&cfg.network, &meta).map_err(|e| format!("{e:?}"))?)
 }
 

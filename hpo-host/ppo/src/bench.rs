@@ -184,7 +184,7 @@ pub struct ExplorationKept {
 /// measures how much of each sampled plan the cage's limit repair keeps (issue #48: a plan the
 /// cage erases teaches nothing).
 pub fn exploration_kept(cfg: &TrainConfig, steps: usize) -> Result<ExplorationKept, TrainError> {
-    use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+    use egodrive_runtime::{Mode, Runtime};
     use egodrive_shared::weights::AlignedBytes;
     use egodrive_shared::{Command, SafetyRule};
 
@@ -194,7 +194,7 @@ pub fn exploration_kept(cfg: &TrainConfig, steps: usize) -> Result<ExplorationKe
     let log_std = out.iter().sum::<f32>() / out.len().max(1) as f32;
     let bytes = model.to_weight_file(&cfg.network, &Default::default())?;
     let weights = AlignedBytes::from_slice(&bytes);
-    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let rt_cfg = cfg.runtime_settings();
     let mut rt = Runtime::new(&weights, rt_cfg).map_err(TrainError::Runtime)?;
     let mut env = egodrive_sim::VecEnv::new(cfg.sim.clone())?;
     env.reset(cfg.seed);

@@ -14,7 +14,7 @@
 
 use burn::optim::AdamConfig;
 use burn::prelude::*;
-use egodrive_runtime::{Mode, Runtime, RuntimeConfig};
+use egodrive_runtime::{Mode, Runtime};
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use egodrive_shared::{Command, Trajectory};
 use egodrive_sim::drivers::answer;
@@ -126,7 +126,7 @@ pub fn pretrain(
     let device = Device::flex().autodiff();
     let mut model = ActorCritic::init(&cfg.network, cfg.seed, &device);
     let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
-    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let rt_cfg = cfg.runtime_settings();
     let stream = cfg.seed ^ DAGGER_STREAM;
     let mut rng = ChaCha8Rng::seed_from_u64(stream);
     let export = |model: &ActorCritic, iteration: usize| {
@@ -141,6 +141,7 @@ pub fn pretrain(
                 ("expert_sight".into(), f64::from(d.sight)),
                 ("expert_cruise_speed".into(), f64::from(d.cruise_speed)),
             ],
+            settings: Some(rt_cfg),
         };
         model.valid().to_weight_file(&cfg.network, &meta)
     };
@@ -223,6 +224,7 @@ pub fn average_policies(files: &[Vec<u8>]) -> Result<Vec<u8>, String> {
         seed: header.seed,
         update: header.update,
         hyperparameters: header.hyperparameters.iter().map(|h| (h.name.to_string(), h.value)).collect(),
+        settings: header.settings,
     };
     let tensor = |kind| means.iter().find(|(k, _)| *k == kind).map(|(_, v)| v.as_slice()).unwrap_or(&[]);
     egodrive_shared::weights::encode(&shape, &metadata, tensor).map_err(|e| format!("{e:?}"))

@@ -16,6 +16,33 @@ use crate::error::TrainError;
 /// number), and never again, so evaluation seeds from here on are never trained on.
 pub const HELD_OUT_SEED_BASE: u64 = 1_000_000;
 
+/// Takes the runtime settings `weights` records as what the policy was trained with
+/// (trajectory scaling and frame, safety limits, camera) into `cfg`, so the policy is
+/// evaluated with its own runtime whatever config it is evaluated under. Returns which of
+/// `cfg`'s settings differed (`"trajectory"`, `"limits"`, `"camera"`), or `None` when the file
+/// records none (weight format before version 4): then `cfg` is left as it is.
+pub fn adopt_recorded_settings(cfg: &mut TrainConfig, weights: &[u8]) -> Result<Option<Vec<&'static str>>, TrainError> {
+    let bytes = AlignedBytes::from_slice(weights);
+    let file = egodrive_shared::WeightFile::parse(bytes.as_bytes())
+        .map_err(|e| TrainError::Runtime(egodrive_runtime::LoadError::Weights(e)))?;
+    let Some(recorded) = file.header().settings else { return Ok(None) };
+    let own = cfg.runtime_settings();
+    let mut differed = vec![];
+    if own.trajectory != recorded.trajectory {
+        differed.push("trajectory");
+    }
+    if own.limits != recorded.limits {
+        differed.push("limits");
+    }
+    if own.camera != recorded.camera {
+        differed.push("camera");
+    }
+    cfg.sim.trajectory = recorded.trajectory;
+    cfg.sim.camera = recorded.camera;
+    cfg.limits = recorded.limits;
+    Ok(Some(differed))
+}
+
 /// The `n` held-out seeds `eval` uses.
 pub fn held_out_seeds(n: usize) -> Vec<u64> {
     (0..n as u64).map(|k| HELD_OUT_SEED_BASE + k).collect()
@@ -147,4 +174,36 @@ pub fn evaluate_driver(cfg: &TrainConfig, seeds: &[u64], reference: Reference) -
         }
     };
     Ok(PolicyEvaluation::from_summary(seeds, &summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Preset;
+    use crate::model::ActorCritic;
+    use burn::prelude::*;
+    use egodrive_shared::weights::PolicyMetadata;
+    use egodrive_shared::{LateralFrame, TrajectoryConfig};
+
+    /// `eval` runs a policy with the settings its file records, not the config's.
+    #[test]
+    fn recorded_settings_replace_the_configs() {
+        let trained = TrainConfig::preset(Preset::QuickPpo);
+        let mut settings = trained.runtime_settings();
+        settings.trajectory = TrajectoryConfig::ego_frame();
+        settings.limits.max_jerk = 3.0;
+        let model = ActorCritic::init(&trained.network, 1, &Device::flex().autodiff()).valid();
+        let meta = PolicyMetadata { settings: Some(settings), ..PolicyMetadata::default() };
+        let weights = model.to_weight_file(&trained.network, &meta).unwrap();
+        let mut cfg = TrainConfig::preset(Preset::QuickPpo);
+        assert_eq!(cfg.sim.trajectory.lateral_frame, LateralFrame::LANE);
+        let differed = adopt_recorded_settings(&mut cfg, &weights).unwrap();
+        assert_eq!(differed, Some(vec!["trajectory", "limits"]));
+        assert_eq!(cfg.runtime_settings(), settings);
+        // A file that records none leaves the config as it is.
+        let bare = model.to_weight_file(&trained.network, &PolicyMetadata::default()).unwrap();
+        let mut cfg = TrainConfig::preset(Preset::QuickPpo);
+        assert_eq!(adopt_recorded_settings(&mut cfg, &bare).unwrap(), None);
+        assert_eq!(cfg.runtime_settings(), trained.runtime_settings());
+    }
 }

@@ -60,6 +60,8 @@ pub fn random_policy(shape: &NetworkShape, seed: u64) -> AlignedBytes {
         seed,
         update: 0,
         hyperparameters: vec![("learning_rate".into(), 3e-4), ("batch_size".into(), 1024.0)],
+        // Recorded, so the golden fixture exercises the version-4 header on every target.
+        settings: Some(egodrive_shared::RuntimeSettings::default()),
     };
     let bytes =
         encode(shape, &meta, |kind| tensors.iter().find(|(k, _)| *k == kind).map(|(_, v)| v.as_slice()).unwrap_or(&[]))

@@ -7,6 +7,7 @@ use super::{
     CRC32, FORMAT_VERSION, HYPERPARAMETER_NAME_MAX, Hyperparameter, MAGIC, MAX_HEADER_LEN, PREAMBLE_LEN, RUN_ID_MAX,
     TENSOR_ALIGN, TensorDescriptor, WeightHeader, align_up,
 };
+use crate::config::RuntimeSettings;
 use crate::network::{Activation, NetworkShape, ShapeError, TensorKind, layout_fingerprint};
 
 /// Provenance recorded in a weight file.
@@ -20,6 +21,8 @@ pub struct PolicyMetadata {
     pub update: u32,
     /// Hyperparameters, name and value (≤ 16, names ≤ 32 bytes).
     pub hyperparameters: Vec<(String, f64)>,
+    /// The runtime settings the policy was trained with; a trainer always records them.
+    pub settings: Option<RuntimeSettings>,
 }
 
 /// Why weights could not be encoded.
@@ -99,8 +102,24 @@ pub fn encode<'t>(
         update: metadata.update,
         hyperparameters,
         tensors,
+        settings: metadata.settings,
     };
     assemble(&header, &data)
+}
+
+/// The same policy with `settings` recorded instead of what `file` records: weights, shape and
+/// provenance unchanged (`egodrive-hpo stamp`, for files written before format version 4 or
+/// with the wrong settings).
+pub fn restamp(file: &super::WeightFile<'_>, settings: Option<RuntimeSettings>) -> Result<Vec<u8>, EncodeError> {
+    let h = file.header();
+    let metadata = PolicyMetadata {
+        run_id: h.run_id.as_str().into(),
+        seed: h.seed,
+        update: h.update,
+        hyperparameters: h.hyperparameters.iter().map(|p| (p.name.as_str().into(), p.value)).collect(),
+        settings,
+    };
+    encode(file.shape(), &metadata, |kind| file.tensor(kind))
 }
 
 /// Frames an already-built header and data region: preamble, padding and CRC, with no

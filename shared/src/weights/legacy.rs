@@ -1,8 +1,10 @@
-//! Earlier versions of the weight file, still read. Version 1's header is version 3's without
-//! [`NetworkShape::ego_inputs`] and [`NetworkShape::plans`], version 2's without `plans`: every
-//! version-1 file is an image-only network of one plan, every version-2 file a network of one
-//! plan. The tensor table and layout fingerprint are those of the shape so completed, so
-//! nothing but the header's decoding differs.
+//! Earlier versions of the weight file, still read. Version 3's header is version 4's without
+//! [`WeightHeader::settings`]; version 2's is version 3's without [`NetworkShape::plans`], and
+//! version 1's version 2's without [`NetworkShape::ego_inputs`]: every version-1 file is an
+//! image-only network of one plan, every version-2 file a network of one plan, and no file
+//! before version 4 records the settings it was trained with. The tensor table and layout
+//! fingerprint are those of the shape so completed, so nothing but the header's decoding
+//! differs.
 
 use serde::Deserialize;
 
@@ -13,6 +15,8 @@ use crate::network::{Activation, NetworkShape, TENSOR_COUNT};
 pub const VERSION_1: u32 = 1;
 /// The format version before plans.
 pub const VERSION_2: u32 = 2;
+/// The format version before recorded runtime settings.
+pub const VERSION_3: u32 = 3;
 
 /// A version-1 shape.
 #[derive(Deserialize)]
@@ -79,12 +83,20 @@ pub struct OldHeader<S> {
 pub type HeaderV1 = OldHeader<ShapeV1>;
 /// A version-2 header.
 pub type HeaderV2 = OldHeader<ShapeV2>;
+/// A version-3 header: the current one without recorded settings.
+pub type HeaderV3 = OldHeader<NetworkShape>;
 
-impl<S: Into<ShapeV2>> OldHeader<S> {
-    /// The header as the current version states it.
+impl From<ShapeV1> for NetworkShape {
+    fn from(n: ShapeV1) -> Self {
+        ShapeV2::from(n).into()
+    }
+}
+
+impl<S: Into<NetworkShape>> OldHeader<S> {
+    /// The header as the current version states it, with no recorded settings.
     pub fn upgrade(self) -> WeightHeader {
         WeightHeader {
-            network: NetworkShape::from(self.network.into()),
+            network: self.network.into(),
             activation: self.activation,
             layout_fingerprint: self.layout_fingerprint,
             run_id: self.run_id,
@@ -92,6 +104,7 @@ impl<S: Into<ShapeV2>> OldHeader<S> {
             update: self.update,
             hyperparameters: self.hyperparameters,
             tensors: self.tensors,
+            settings: None,
         }
     }
 }

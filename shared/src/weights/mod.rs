@@ -3,7 +3,7 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic  b"EGODRVW\0"
-//! 8       4     format version (u32 LE) = 3 (1 and 2 are still read: see `legacy`)
+//! 8       4     format version (u32 LE) = 4 (1 to 3 are still read: see `legacy`)
 //! 12      4     header length H (u32 LE), ≤ MAX_HEADER_LEN
 //! 16      4     tensor data length D (u32 LE), multiple of 16
 //! 20      4     reserved, 0
@@ -22,18 +22,20 @@ mod encode;
 mod legacy;
 
 #[cfg(feature = "std")]
-pub use encode::{AlignedBytes, EncodeError, PolicyMetadata, assemble, encode};
+pub use encode::{AlignedBytes, EncodeError, PolicyMetadata, assemble, encode, restamp};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::RuntimeSettings;
 use crate::network::{Activation, NetworkShape, ShapeError, TENSOR_COUNT, TensorKind, TensorSpec, layout_fingerprint};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"EGODRVW\0";
 /// The format version this crate writes. Version 2 added [`NetworkShape::ego_inputs`] to the
-/// header, version 3 [`NetworkShape::plans`]; files of versions 1 (image-only networks) and 2
-/// (networks of one plan) are still read.
-pub const FORMAT_VERSION: u32 = 3;
+/// header, version 3 [`NetworkShape::plans`], version 4 [`WeightHeader::settings`]; files of
+/// versions 1 (image-only networks), 2 (networks of one plan) and 3 (no recorded settings)
+/// are still read.
+pub const FORMAT_VERSION: u32 = 4;
 /// Bytes of the fixed preamble before the header.
 pub const PREAMBLE_LEN: usize = 24;
 /// Largest accepted header.
@@ -94,6 +96,10 @@ pub struct WeightHeader {
     pub hyperparameters: heapless::Vec<Hyperparameter, MAX_HYPERPARAMETERS>,
     /// Tensor table, in [`NetworkShape::tensors`] order.
     pub tensors: heapless::Vec<TensorDescriptor, TENSOR_COUNT>,
+    /// The runtime settings the policy was trained with (trajectory scaling and frame, safety
+    /// limits, camera): what a node or an evaluation runs it with unless told otherwise.
+    /// `None` in files of versions 1 to 3, and in files written without them.
+    pub settings: Option<RuntimeSettings>,
 }
 
 /// Why a weight file was refused. Each failure has its own variant.
@@ -149,6 +155,9 @@ pub enum WeightError {
     },
     /// The byte slice does not start on a 16-byte boundary, so tensors cannot be used in place.
     Misaligned,
+    /// The recorded runtime settings are not usable: a limit not finite and positive, or a
+    /// lateral frame no runtime knows.
+    BadSettings,
     /// A parameter is NaN or infinite.
     NonFinite {
         /// The tensor holding it.
@@ -181,6 +190,7 @@ impl core::fmt::Display for WeightError {
             WeightError::TensorShape { index } => write!(f, "tensor {index} has the wrong kind or shape"),
             WeightError::TensorPlacement { index } => write!(f, "tensor {index} is misplaced in the data region"),
             WeightError::Misaligned => write!(f, "weight bytes must start on a 16-byte boundary"),
+            WeightError::BadSettings => write!(f, "weight file records runtime settings that are not usable"),
             WeightError::NonFinite { kind } => write!(f, "tensor {kind:?} holds a non-finite value"),
         }
     }
@@ -219,7 +229,7 @@ impl<'a> WeightFile<'a> {
             return Err(WeightError::BadMagic);
         }
         let version = read_u32(bytes, VERSION_RANGE).ok_or(WeightError::BadMagic)?;
-        if version != FORMAT_VERSION && version != legacy::VERSION_1 && version != legacy::VERSION_2 {
+        if !(legacy::VERSION_1..=FORMAT_VERSION).contains(&version) {
             return Err(WeightError::UnsupportedVersion(version));
         }
         let header_len = read_u32(bytes, HEADER_LEN_RANGE).ok_or(WeightError::BadLength)? as usize;
@@ -252,6 +262,11 @@ impl<'a> WeightFile<'a> {
                 Ok((h, [])) => h.upgrade(),
                 _ => return Err(WeightError::HeaderDecode),
             }
+        } else if version == legacy::VERSION_3 {
+            match postcard::take_from_bytes::<legacy::HeaderV3>(header_bytes) {
+                Ok((h, [])) => h.upgrade(),
+                _ => return Err(WeightError::HeaderDecode),
+            }
         } else {
             match postcard::take_from_bytes::<WeightHeader>(header_bytes) {
                 Ok((h, [])) => h,
@@ -259,6 +274,9 @@ impl<'a> WeightFile<'a> {
             }
         };
         header.network.validate().map_err(WeightError::Shape)?;
+        if header.settings.is_some_and(|r| !(r.limits.is_valid() && r.trajectory.lateral_frame.is_known())) {
+            return Err(WeightError::BadSettings);
+        }
         let expected = layout_fingerprint(&header.network);
         if header.layout_fingerprint != expected {
             return Err(WeightError::LayoutMismatch { stored: header.layout_fingerprint, expected });

@@ -3,7 +3,7 @@
 
 use egodrive_shared::dims::{MAX_EGO_INPUTS, MAX_PLANS};
 use egodrive_shared::network::ShapeError;
-use egodrive_shared::{NetworkShape, SafetyLimits};
+use egodrive_shared::{NetworkShape, RuntimeSettings, SafetyLimits};
 use egodrive_sim::SimConfig;
 use serde::{Deserialize, Serialize};
 
@@ -285,6 +285,12 @@ pub struct ConfigError {
 }
 
 impl TrainConfig {
+    /// The runtime settings this config trains with: what every policy it writes records and
+    /// what the node and `eval` then run that policy with.
+    pub fn runtime_settings(&self) -> RuntimeSettings {
+        RuntimeSettings { trajectory: self.sim.trajectory, limits: self.limits, camera: self.sim.camera }
+    }
+
     /// A preset.
     pub fn preset(preset: Preset) -> Self {
         match preset {

@@ -29,7 +29,7 @@
 //! starts from. A `[dagger]` stage runs before, in [`crate::run`].
 
 use burn::prelude::*;
-use egodrive_runtime::{Runtime, RuntimeConfig};
+use egodrive_runtime::Runtime;
 use egodrive_shared::weights::{AlignedBytes, PolicyMetadata};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -129,6 +129,7 @@ fn export(cfg: &TrainConfig, model: &ActorCritic, update: usize) -> Result<Vec<u
                 ("beta".into(), p.beta),
                 ("epsilon".into(), p.epsilon),
             ],
+            settings: Some(cfg.runtime_settings()),
         },
     )?)
 }
@@ -153,7 +154,7 @@ pub fn train_from(
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed);
     let (model, anchor) = start::models(cfg, resume.as_ref(), pretrained, &device)?;
     rollout.reset(stream_seed)?;
-    let rt_cfg = RuntimeConfig { trajectory: cfg.sim.trajectory, limits: cfg.limits, camera: cfg.sim.camera };
+    let rt_cfg = cfg.runtime_settings();
     let p = &cfg.ppo;
     let schedules = update::Schedules::new(p);
     let side = cfg.network.input_side();

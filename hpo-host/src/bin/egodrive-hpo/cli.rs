@@ -51,6 +51,9 @@ enum Cmd {
     Train(TrainArgs),
     /// Evaluate a trained policy (deterministic) on held-out seeds (JSON on stdout).
     Eval(crate::policy::EvalArgs),
+    /// Record in a weight file the runtime settings its policy was trained with (a config's
+    /// trajectory scaling and frame, safety limits and camera), for files written without.
+    Stamp(crate::policy::StampArgs),
 }
 
 #[derive(Args)]
@@ -304,6 +307,7 @@ pub fn run() -> Result<ExitCode> {
         Cmd::EvalSynthetic(a) => eval_synthetic(a),
         Cmd::Train(a) => train(a),
         Cmd::Eval(a) => crate::policy::eval(a),
+        Cmd::Stamp(a) => crate::policy::stamp(a),
     }
 }
 
@@ -551,11 +555,7 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
         Transport::Ipc => {
             let mut opts = egodrive_ppo::ipc::IpcOptions::new(a.domain.parse()?);
             opts.spawn = !a.attach;
-            let settings = egodrive_ppo::ipc::IpcRuntimeSettings {
-                trajectory: cfg.sim.trajectory,
-                limits: cfg.limits,
-                camera: cfg.sim.camera,
-            };
+            let settings = cfg.runtime_settings();
             let mut rollout = egodrive_ppo::ipc::IpcRollout::new(&cfg.sim, settings, &opts)?;
             egodrive_ppo::run::train_to_dir_with(&cfg, &out, a.quiet || a.trial, a.resume, &mut rollout)?
         }

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use egodrive_ppo::eval::{HELD_OUT_SEED_BASE, Reference, evaluate_driver, evaluate_policy};
+use egodrive_ppo::eval::{HELD_OUT_SEED_BASE, Reference, adopt_recorded_settings, evaluate_driver, evaluate_policy};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -20,7 +20,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = HELD_OUT_SEED_BASE)]
     first_seed: u64,
     /// The training config the policy was trained with (default: config.toml beside the
-    /// policy, else the quick preset). Its simulator and safety limits are used.
+    /// policy, else the quick preset). Its simulator is used, and its runtime settings where
+    /// the policy records none (or with `--settings-from config`).
     #[arg(long, conflicts_with = "preset")]
     config: Option<PathBuf>,
     /// A named config instead: quick, quick-ppo, quick-trial, paper.
@@ -35,6 +36,20 @@ pub struct EvalArgs {
     /// through the 12 outputs and the cage; printed beside the policy's figures.
     #[arg(long)]
     references: bool,
+    /// Whose runtime settings (trajectory scaling and frame, safety limits, camera) to run the
+    /// policy with: `policy`, what its weight file records as trained with (the default; a
+    /// file that records none falls back to the config's, with a warning), or `config`.
+    #[arg(long, value_enum, default_value_t = SettingsFrom::Policy)]
+    settings_from: SettingsFrom,
+}
+
+/// Where `eval` takes the runtime settings from.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SettingsFrom {
+    /// The policy's weight file (format version 4 and later).
+    Policy,
+    /// The training config (`--config`, `--preset`, or config.toml beside the policy).
+    Config,
 }
 
 /// Runs `eval`, printing the evaluation as JSON.
@@ -52,6 +67,30 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         cfg.sim.max_episode_steps = n;
     }
     let weights = std::fs::read(&a.policy).with_context(|| format!("reading {}", a.policy.display()))?;
+    let settings = match a.settings_from {
+        SettingsFrom::Config => "config",
+        SettingsFrom::Policy => match adopt_recorded_settings(&mut cfg, &weights)
+            .with_context(|| format!("reading {}", a.policy.display()))?
+        {
+            Some(differed) => {
+                if !differed.is_empty() {
+                    log::warn!(
+                        "{} was trained with other {} than the config's: evaluating with the policy's",
+                        a.policy.display(),
+                        differed.join(", ")
+                    );
+                }
+                "policy"
+            }
+            None => {
+                log::warn!(
+                    "{} records no runtime settings (weight format before 4): evaluating with the config's",
+                    a.policy.display()
+                );
+                "config"
+            }
+        },
+    };
     let seeds: Vec<u64> = (0..a.seeds as u64).map(|k| a.first_seed + k).collect();
     let report =
         evaluate_policy(&weights, &cfg, &seeds).with_context(|| format!("evaluating {}", a.policy.display()))?;
@@ -62,6 +101,7 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         let random = evaluate_driver(&cfg, &seeds, Reference::Random)?;
         let scripted_caged = evaluate_driver(&cfg, &seeds, Reference::CagedScripted)?;
         let all = serde_json::json!({
+            "settings": settings,
             "policy": report,
             "baseline": baseline,
             "standing": standing,
@@ -71,8 +111,53 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         });
         println!("{}", serde_json::to_string_pretty(&all)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        let mut json = serde_json::to_value(&report)?;
+        if let Some(o) = json.as_object_mut() {
+            o.insert("settings".into(), settings.into());
+        }
+        println!("{}", serde_json::to_string_pretty(&json)?);
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Arguments of `stamp`.
+#[derive(Args)]
+pub struct StampArgs {
+    /// The weight file to stamp.
+    #[arg(long)]
+    policy: PathBuf,
+    /// The training config whose runtime settings (trajectory scaling and frame, safety
+    /// limits, camera) the policy was trained with.
+    #[arg(long, conflicts_with = "preset")]
+    config: Option<PathBuf>,
+    /// A named config instead: quick, quick-ppo, quick-trial, paper.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Where to write the stamped file (default: over --policy).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Runs `stamp`: records a config's runtime settings in a weight file (format version 4), so
+/// the node and `eval` run the policy with them without being told.
+pub fn stamp(a: StampArgs) -> Result<ExitCode> {
+    let cfg = match (&a.config, &a.preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
+        (None, None) => anyhow::bail!("give --config FILE or --preset NAME: the settings the policy was trained with"),
+    };
+    let weights = std::fs::read(&a.policy).with_context(|| format!("reading {}", a.policy.display()))?;
+    let aligned = egodrive_shared::weights::AlignedBytes::from_slice(&weights);
+    let file = egodrive_shared::WeightFile::parse(aligned.as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.policy.display()))?;
+    let stamped = egodrive_shared::weights::restamp(&file, Some(cfg.runtime_settings()))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.policy.display()))?;
+    let out = a.out.unwrap_or(a.policy);
+    std::fs::write(&out, &stamped).with_context(|| format!("writing {}", out.display()))?;
+    println!("{}: {} bytes, runtime settings recorded", out.display(), stamped.len());
     Ok(ExitCode::SUCCESS)
 }
 
