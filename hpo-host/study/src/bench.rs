@@ -1,6 +1,10 @@
 //! The optimiser benchmark: repeated seeded EGO runs on a synthetic or command objective,
-//! summarised as JSON (median best, runs below a threshold, fit and proposal times), and the
-//! timing probes for one GP fit and one q-point proposal at a given data size.
+//! summarised as JSON (median best, runs below a threshold, fit and proposal times); the suite
+//! (the same runs over the standard test functions, with quartiles and success counts); and
+//! the timing probes for one GP fit and one q-point proposal at a given data size.
+//!
+//! Budgets are counted in evaluations, initial design included, as the papers and the other
+//! libraries count them: 20 initial + 40 more at q = 4 is 60 evaluations in 10 batches.
 
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{AskError, Direction, Optimizer, OptimizerConfig, TellError};
@@ -26,8 +30,9 @@ pub enum BenchObjective {
 pub struct BenchSettings {
     /// Initial design size.
     pub init: usize,
-    /// EGO iterations (batches).
-    pub iters: usize,
+    /// Total evaluations per run, the initial design included; the last batch is cut short
+    /// when `evaluations − init` is not a multiple of `q`.
+    pub evaluations: usize,
     /// Batch size q.
     pub q: usize,
     /// Number of seeds (runs), seeds `0..seeds` offset by `seed_offset`.
@@ -71,6 +76,14 @@ pub enum BenchError {
     /// Zero runs, batches or initial points.
     #[error("init, q and seeds must be at least 1 (init at least 2)")]
     Empty,
+    /// The budget is smaller than the initial design.
+    #[error("{evaluations} evaluations leave nothing after the {init} initial points")]
+    BudgetBelowInit {
+        /// Total evaluations asked for.
+        evaluations: usize,
+        /// Initial design size.
+        init: usize,
+    },
 }
 
 /// One run's outcome.
@@ -102,13 +115,13 @@ pub struct BenchReport {
     pub objective: String,
     /// Strategy description.
     pub strategy: String,
-    /// Settings.
+    /// Initial design size (maximin LHS).
     pub init: usize,
-    /// EGO iterations.
-    pub iters: usize,
+    /// Asks (batches) after the initial design.
+    pub batches: usize,
     /// Batch size.
     pub q: usize,
-    /// Evaluations per run.
+    /// Evaluations per run, the initial design included.
     pub evaluations: usize,
     /// Median best over runs.
     pub median_best: f64,
@@ -132,10 +145,32 @@ pub struct BenchReport {
 
 /// Median of a non-empty slice.
 pub fn median(v: &[f64]) -> f64 {
+    quantile(v, 0.5)
+}
+
+/// The `p` quantile of a non-empty slice, interpolated linearly between order statistics
+/// (NumPy's default, so the comparison script computes the same quartiles).
+pub fn quantile(v: &[f64], p: f64) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let h = p.clamp(0.0, 1.0) * (s.len() - 1) as f64;
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    s[lo] + (h - lo as f64) * (s[hi] - s[lo])
+}
+
+/// The batch sizes of a run: `q` each, the last cut so the total is `evaluations − init`.
+pub fn batch_sizes(init: usize, evaluations: usize, q: usize) -> Vec<usize> {
+    let mut left = evaluations.saturating_sub(init);
+    let mut out = Vec::new();
+    while left > 0 && q > 0 {
+        let n = q.min(left);
+        out.push(n);
+        left -= n;
+    }
+    out
 }
 
 fn evaluate(obj: &BenchObjective, space: &SearchSpace, unit: &[f64], n: u64, seed: u64) -> Result<f64, BenchError> {
@@ -151,27 +186,52 @@ fn evaluate(obj: &BenchObjective, space: &SearchSpace, unit: &[f64], n: u64, see
     }
 }
 
-/// Runs the benchmark.
-pub fn run_benchmark(
+fn check_settings(settings: &BenchSettings) -> Result<(), BenchError> {
+    if settings.init < 2 || settings.q == 0 || settings.seeds == 0 {
+        return Err(BenchError::Empty);
+    }
+    if settings.evaluations <= settings.init {
+        return Err(BenchError::BudgetBelowInit { evaluations: settings.evaluations, init: settings.init });
+    }
+    Ok(())
+}
+
+/// One seeded run: maximin LHS, then batches until the budget is spent.
+fn run_one(
     obj: &BenchObjective,
     space: &SearchSpace,
     config: &OptimizerConfig,
     settings: &BenchSettings,
-    mut progress: impl FnMut(u64, f64),
-) -> Result<BenchReport, BenchError> {
-    if settings.init < 2 || settings.q == 0 || settings.seeds == 0 {
-        return Err(BenchError::Empty);
+    seed: u64,
+) -> Result<BenchRun, BenchError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut opt = Optimizer::new(space.clone(), *config, Direction::Minimize);
+    let design = MaximinLatinHypercube::default().sample(settings.init, space.dim(), &mut rng);
+    let mut count = 0u64;
+    let (mut best, mut best_at) = (f64::INFINITY, 0usize);
+    let mut best_point: Vec<f64> = Vec::new();
+    for u in design {
+        let u = space.snap(&u);
+        let v = evaluate(obj, space, &u, count, seed)?;
+        count += 1;
+        if v < best {
+            best = v;
+            best_at = count as usize;
+            best_point = u.clone();
+        }
+        opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })?;
     }
-    let mut runs = Vec::new();
-    for seed in settings.seed_offset..settings.seed_offset + settings.seeds {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut opt = Optimizer::new(space.clone(), *config, Direction::Minimize);
-        let design = MaximinLatinHypercube::default().sample(settings.init, space.dim(), &mut rng);
-        let mut count = 0u64;
-        let (mut best, mut best_at) = (f64::INFINITY, 0usize);
-        let mut best_point: Vec<f64> = Vec::new();
-        for u in design {
-            let u = space.snap(&u);
+    let best_initial = best;
+    let (mut fit_s, mut prop_s, mut r2) = (0.0, 0.0, f64::NAN);
+    let batches = batch_sizes(settings.init, settings.evaluations, settings.q);
+    for (it, &q) in batches.iter().enumerate() {
+        let p = opt
+            .ask(q, &[], seed.wrapping_mul(7919).wrapping_add(it as u64))
+            .map_err(|source| BenchError::Ask { seed, source })?;
+        fit_s += p.fit.fit_seconds;
+        prop_s += p.propose_seconds;
+        r2 = p.fit.loo_r2;
+        for u in p.points {
             let v = evaluate(obj, space, &u, count, seed)?;
             count += 1;
             if v < best {
@@ -181,59 +241,50 @@ pub fn run_benchmark(
             }
             opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })?;
         }
-        let best_initial = best;
-        let (mut fit_s, mut prop_s, mut r2) = (0.0, 0.0, f64::NAN);
-        for it in 0..settings.iters {
-            let p = opt
-                .ask(settings.q, &[], seed.wrapping_mul(7919).wrapping_add(it as u64))
-                .map_err(|source| BenchError::Ask { seed, source })?;
-            fit_s += p.fit.fit_seconds;
-            prop_s += p.propose_seconds;
-            r2 = p.fit.loo_r2;
-            for u in p.points {
-                let v = evaluate(obj, space, &u, count, seed)?;
-                count += 1;
-                if v < best {
-                    best = v;
-                    best_at = count as usize;
-                    best_point = u.clone();
-                }
-                opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })?;
-            }
-        }
-        let iters = settings.iters.max(1) as f64;
-        progress(seed, best);
-        let best_noiseless = match obj {
-            BenchObjective::Synthetic(s) => Some(s.function.eval(&space.from_unit(&best_point))?),
-            BenchObjective::Command(_) => None,
-        };
-        runs.push(BenchRun {
-            seed,
-            best,
-            best_noiseless,
-            best_initial,
-            best_at,
-            mean_fit_s: fit_s / iters,
-            mean_propose_s: prop_s / iters,
-            last_loo_r2: r2,
-        });
     }
+    let asks = batches.len().max(1) as f64;
+    let best_noiseless = match obj {
+        BenchObjective::Synthetic(s) => Some(s.function.eval(&space.from_unit(&best_point))?),
+        BenchObjective::Command(_) => None,
+    };
+    Ok(BenchRun {
+        seed,
+        best,
+        best_noiseless,
+        best_initial,
+        best_at,
+        mean_fit_s: fit_s / asks,
+        mean_propose_s: prop_s / asks,
+        last_loo_r2: r2,
+    })
+}
+
+fn objective_name(obj: &BenchObjective) -> String {
+    match obj {
+        BenchObjective::Synthetic(s) => format!(
+            "{}{}",
+            s.function.name(),
+            if s.noise_sd > 0.0 { format!(" + N(0, {}²)", s.noise_sd) } else { String::new() }
+        ),
+        BenchObjective::Command(c) => format!("command {:?} {:?}", c.program, c.args),
+    }
+}
+
+fn summarise(
+    obj: &BenchObjective,
+    config: &OptimizerConfig,
+    settings: &BenchSettings,
+    runs: Vec<BenchRun>,
+) -> BenchReport {
     let bests: Vec<f64> = runs.iter().map(|r| r.best).collect();
-    let n = runs.len() as f64;
-    Ok(BenchReport {
-        objective: match obj {
-            BenchObjective::Synthetic(s) => format!(
-                "{}{}",
-                s.function.name(),
-                if s.noise_sd > 0.0 { format!(" + N(0, {}²)", s.noise_sd) } else { String::new() }
-            ),
-            BenchObjective::Command(c) => format!("command {:?} {:?}", c.program, c.args),
-        },
+    let n = runs.len().max(1) as f64;
+    BenchReport {
+        objective: objective_name(obj),
         strategy: format!("{:?}", config.strategy),
         init: settings.init,
-        iters: settings.iters,
+        batches: batch_sizes(settings.init, settings.evaluations, settings.q).len(),
         q: settings.q,
-        evaluations: settings.init + settings.iters * settings.q,
+        evaluations: settings.evaluations,
         median_best: median(&bests),
         median_best_noiseless: runs.iter().map(|r| r.best_noiseless).collect::<Option<Vec<f64>>>().map(|v| median(&v)),
         threshold: settings.threshold,
@@ -246,7 +297,299 @@ pub fn run_benchmark(
         mean_fit_s: runs.iter().map(|r| r.mean_fit_s).sum::<f64>() / n,
         mean_propose_s: runs.iter().map(|r| r.mean_propose_s).sum::<f64>() / n,
         per_run: runs,
+    }
+}
+
+/// Runs the benchmark.
+pub fn run_benchmark(
+    obj: &BenchObjective,
+    space: &SearchSpace,
+    config: &OptimizerConfig,
+    settings: &BenchSettings,
+    mut progress: impl FnMut(u64, f64),
+) -> Result<BenchReport, BenchError> {
+    check_settings(settings)?;
+    let mut runs = Vec::new();
+    for seed in settings.seed_offset..settings.seed_offset + settings.seeds {
+        let run = run_one(obj, space, config, settings, seed)?;
+        progress(seed, run.best);
+        runs.push(run);
+    }
+    Ok(summarise(obj, config, settings, runs))
+}
+
+/// One function of the suite: a test function, its noise, and what counts as a success.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SuiteFunction {
+    /// The test function.
+    pub function: SyntheticFunction,
+    /// Standard deviation of the additive observation noise (0 = noiseless).
+    pub noise_sd: f64,
+    /// A run succeeds when the noiseless value at its best observation is below this: inside
+    /// the global basin, past the deepest local minimum where the function has one.
+    pub success_below: f64,
+    /// What the function tests.
+    pub shape: &'static str,
+}
+
+/// The standard suite: 2–6 dimensions; multimodal, valley-shaped, plateau-shaped, noisy, and
+/// with optima off-centre and near the corners of the box.
+pub fn standard_suite() -> Vec<SuiteFunction> {
+    use SyntheticFunction as F;
+    let f = |function, noise_sd, success_below, shape| SuiteFunction { function, noise_sd, success_below, shape };
+    vec![
+        f(F::Branin, 0.0, 0.40, "2-D, three global minima"),
+        f(F::Sixhump, 0.0, -1.0, "2-D, six local minima"),
+        f(F::Hartmann3, 0.0, -3.80, "3-D, multimodal"),
+        f(F::Hartmann6, 0.0, -3.20, "6-D, multimodal, optimum off-centre"),
+        f(F::Ackley5, 0.0, 1.0, "5-D, flat plateau around a narrow funnel"),
+        f(F::Rosenbrock4, 0.0, 10.0, "4-D, long curved valley"),
+        f(F::Levy6, 0.0, 1.0, "6-D, rugged"),
+        f(F::Styblinski4, 0.0, -150.0, "4-D, optimum near a corner (unit 0.21)"),
+        f(F::Michalewicz5, 0.0, -4.0, "5-D, plateaus and steep ridges"),
+        f(F::Holdertable, 0.0, -19.0, "2-D, optima near the box's corners"),
+        f(F::Rastrigin4, 1.0, 3.0, "4-D, lattice of local minima, noise sd 1"),
+    ]
+}
+
+/// One function's outcome in the suite (values are noiseless at each run's best observation).
+#[derive(Debug, Clone, Serialize)]
+pub struct SuiteRow {
+    /// Function name.
+    pub function: String,
+    /// Dimension.
+    pub dim: usize,
+    /// Observation noise sd.
+    pub noise_sd: f64,
+    /// Known global minimum.
+    pub global_minimum: f64,
+    /// Success threshold.
+    pub success_below: f64,
+    /// Median of the runs' best (noiseless) values.
+    pub median: f64,
+    /// First quartile.
+    pub q1: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// Runs below `success_below`.
+    pub successes: usize,
+    /// Runs.
+    pub runs: usize,
+    /// Each run's best noiseless value, in seed order.
+    pub bests: Vec<f64>,
+    /// Mean GP fit time per ask, seconds.
+    pub mean_fit_s: f64,
+    /// Mean proposal time per ask, seconds.
+    pub mean_propose_s: f64,
+}
+
+/// The suite's JSON report.
+#[derive(Debug, Clone, Serialize)]
+pub struct SuiteReport {
+    /// Who produced it.
+    pub optimizer: String,
+    /// Batch strategy.
+    pub strategy: String,
+    /// Initial design size.
+    pub init: usize,
+    /// Evaluations per run, initial design included.
+    pub evaluations: usize,
+    /// Batch size.
+    pub q: usize,
+    /// Asks after the initial design.
+    pub batches: usize,
+    /// Seeds `seed_offset .. seed_offset + seeds`.
+    pub seeds: u64,
+    /// First seed.
+    pub seed_offset: u64,
+    /// Wall-clock seconds for the whole suite.
+    pub wall_seconds: f64,
+    /// One row per function.
+    pub rows: Vec<SuiteRow>,
+}
+
+/// Runs every function of `suite` for every seed, on up to `jobs` threads. `settings.threshold`
+/// is ignored (each function has its own).
+pub fn run_suite(
+    suite: &[SuiteFunction],
+    config: &OptimizerConfig,
+    settings: &BenchSettings,
+    jobs: usize,
+    progress: impl Fn(&str, u64, f64) + Sync,
+) -> Result<SuiteReport, BenchError> {
+    check_settings(settings)?;
+    let start = Instant::now();
+    let mut spaces = Vec::with_capacity(suite.len());
+    for f in suite {
+        spaces.push(f.function.space().check().map_err(|_| BenchError::Empty)?);
+    }
+    let tasks: Vec<(usize, u64)> = (0..suite.len())
+        .flat_map(|i| (settings.seed_offset..settings.seed_offset + settings.seeds).map(move |s| (i, s)))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Option<Result<BenchRun, BenchError>>>> =
+        std::sync::Mutex::new(tasks.iter().map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, tasks.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&(i, seed)) = tasks.get(k) else { break };
+                    let f = &suite[i];
+                    let obj =
+                        BenchObjective::Synthetic(SyntheticObjective { function: f.function, noise_sd: f.noise_sd });
+                    let r = run_one(&obj, &spaces[i], config, settings, seed);
+                    if let Ok(run) = &r {
+                        progress(f.function.name(), seed, run.best_noiseless.unwrap_or(run.best));
+                    }
+                    if let Ok(mut all) = results.lock() {
+                        all[k] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    let results = results.into_inner().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut per_fn: Vec<Vec<BenchRun>> = vec![Vec::new(); suite.len()];
+    for (&(i, _), r) in tasks.iter().zip(results) {
+        // Every task ran (the threads only stop when the queue is empty).
+        if let Some(r) = r {
+            per_fn[i].push(r?);
+        }
+    }
+    let rows = suite
+        .iter()
+        .zip(per_fn)
+        .map(|(f, runs)| {
+            let bests: Vec<f64> = runs.iter().map(|r| r.best_noiseless.unwrap_or(r.best)).collect();
+            let n = runs.len().max(1) as f64;
+            SuiteRow {
+                function: f.function.name().into(),
+                dim: f.function.dim(),
+                noise_sd: f.noise_sd,
+                global_minimum: f.function.minimum(),
+                success_below: f.success_below,
+                median: median(&bests),
+                q1: quantile(&bests, 0.25),
+                q3: quantile(&bests, 0.75),
+                successes: bests.iter().filter(|&&b| b < f.success_below).count(),
+                runs: runs.len(),
+                mean_fit_s: runs.iter().map(|r| r.mean_fit_s).sum::<f64>() / n,
+                mean_propose_s: runs.iter().map(|r| r.mean_propose_s).sum::<f64>() / n,
+                bests,
+            }
+        })
+        .collect();
+    Ok(SuiteReport {
+        optimizer: "egodrive".into(),
+        strategy: format!("{:?}", config.strategy),
+        init: settings.init,
+        evaluations: settings.evaluations,
+        q: settings.q,
+        batches: batch_sizes(settings.init, settings.evaluations, settings.q).len(),
+        seeds: settings.seeds,
+        seed_offset: settings.seed_offset,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        rows,
     })
+}
+
+/// A value to three significant figures or more (enough to tell methods apart on every
+/// function of the suite).
+fn fmt_value(v: f64) -> String {
+    if v == 0.0 || (v.abs() >= 1e-3 && v.abs() < 1e5) {
+        let digits = (4 - v.abs().log10().floor().max(-3.0) as i32).clamp(0, 6) as usize;
+        format!("{v:.digits$}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+impl SuiteReport {
+    /// The Markdown table: one row per function, median [q1, q3] and successes.
+    pub fn markdown(&self) -> String {
+        let mut out = format!(
+            "egodrive, {} evaluations ({} initial + {} batches, q = {}), seeds {}..{}: median [q1, q3] of the best (noiseless) value, successes\n\n",
+            self.evaluations,
+            self.init,
+            self.batches,
+            self.q,
+            self.seed_offset,
+            self.seed_offset + self.seeds
+        );
+        out.push_str(
+            "| function | d | minimum | success below | median [q1, q3] | successes | fit / propose per ask |\n",
+        );
+        out.push_str("|---|---|---|---|---|---|---|\n");
+        for r in &self.rows {
+            let noise = if r.noise_sd > 0.0 { format!(" (noise sd {})", r.noise_sd) } else { String::new() };
+            out.push_str(&format!(
+                "| {}{} | {} | {} | {} | {} [{}, {}] | {}/{} | {:.3} s / {:.3} s |\n",
+                r.function,
+                noise,
+                r.dim,
+                fmt_value(r.global_minimum),
+                fmt_value(r.success_below),
+                fmt_value(r.median),
+                fmt_value(r.q1),
+                fmt_value(r.q3),
+                r.successes,
+                r.runs,
+                r.mean_fit_s,
+                r.mean_propose_s
+            ));
+        }
+        out
+    }
+}
+
+/// What the comparison script needs to evaluate the suite's functions exactly as the engine
+/// does: domain, noise, threshold, and reference values at fixed points to check itself with.
+#[derive(Debug, Clone, Serialize)]
+pub struct SuiteDefinition {
+    /// Function name.
+    pub function: String,
+    /// Lower bounds.
+    pub low: Vec<f64>,
+    /// Upper bounds.
+    pub high: Vec<f64>,
+    /// Known global minimum.
+    pub global_minimum: f64,
+    /// Noise sd.
+    pub noise_sd: f64,
+    /// Success threshold.
+    pub success_below: f64,
+    /// What it tests.
+    pub shape: &'static str,
+    /// Unit-cube points and the noiseless values there.
+    pub checks: Vec<(Vec<f64>, f64)>,
+}
+
+/// The suite's definition (for `bench suite --list`).
+pub fn suite_definition(suite: &[SuiteFunction]) -> Result<Vec<SuiteDefinition>, BenchError> {
+    let mut out = Vec::new();
+    for f in suite {
+        let spec = f.function.space();
+        let space = spec.check().map_err(|_| BenchError::Empty)?;
+        let d = f.function.dim();
+        let mut checks = Vec::new();
+        for k in 0..4 {
+            let u: Vec<f64> = (0..d).map(|j| ((k * 7 + j * 3) % 10) as f64 / 9.0).collect();
+            let v = f.function.eval(&space.from_unit(&u))?;
+            checks.push((u, v));
+        }
+        out.push(SuiteDefinition {
+            function: f.function.name().into(),
+            low: spec.parameters.iter().map(|p| p.low).collect(),
+            high: spec.parameters.iter().map(|p| p.high).collect(),
+            global_minimum: f.function.minimum(),
+            noise_sd: f.noise_sd,
+            success_below: f.success_below,
+            shape: f.shape,
+            checks,
+        });
+    }
+    Ok(out)
 }
 
 /// Timing of one cold GP fit and one q-point proposal at a given size.
@@ -318,4 +661,59 @@ pub fn run_timing(
         ask_propose_seconds: p.propose_seconds,
         loo_r2: summary.loo_r2,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn budgets_are_counted_in_evaluations() {
+        assert_eq!(batch_sizes(20, 60, 4), vec![4; 10]);
+        assert_eq!(batch_sizes(20, 63, 4), vec![4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 3]);
+        assert!(batch_sizes(20, 20, 4).is_empty());
+        let s = |evaluations| BenchSettings { init: 5, evaluations, q: 2, seeds: 1, seed_offset: 0, threshold: 0.0 };
+        assert!(matches!(check_settings(&s(5)), Err(BenchError::BudgetBelowInit { evaluations: 5, init: 5 })));
+        let space = SyntheticFunction::Branin.space().check().expect("valid");
+        let obj = BenchObjective::Synthetic(SyntheticObjective { function: SyntheticFunction::Branin, noise_sd: 0.0 });
+        let cfg = crate::engine::OptimizerSettings::default().check().expect("valid");
+        let r = run_benchmark(&obj, &space, &cfg, &s(10), |_, _| {}).expect("runs");
+        assert_eq!((r.evaluations, r.batches, r.init, r.q), (10, 3, 5, 2));
+        assert!(r.per_run[0].best_at <= 10);
+    }
+
+    #[test]
+    fn quartiles_interpolate_as_numpy_does() {
+        let v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!((quantile(&v, 0.25), median(&v), quantile(&v, 0.75)), (1.75, 2.5, 3.25));
+        assert_eq!(median(&[7.0]), 7.0);
+    }
+
+    #[test]
+    fn the_suite_has_ten_functions_or_more_of_two_to_ten_dimensions_with_checks() {
+        let suite = standard_suite();
+        assert!(suite.len() >= 10);
+        assert!(suite.iter().all(|f| (2..=10).contains(&f.function.dim())));
+        assert!(suite.iter().any(|f| f.noise_sd > 0.0), "a noisy function");
+        for (f, def) in suite.iter().zip(suite_definition(&suite).expect("defined")) {
+            assert!(f.success_below > f.function.minimum(), "{:?}: threshold below the minimum", f.function);
+            assert_eq!(def.low.len(), f.function.dim());
+            assert_eq!(def.checks.len(), 4);
+        }
+    }
+
+    #[test]
+    fn a_small_suite_reports_every_seed_in_order() {
+        let suite: Vec<SuiteFunction> = standard_suite().into_iter().take(2).collect();
+        let cfg = crate::engine::OptimizerSettings::default().check().expect("valid");
+        let s = BenchSettings { init: 6, evaluations: 10, q: 2, seeds: 3, seed_offset: 4, threshold: 0.0 };
+        let one = run_suite(&suite, &cfg, &s, 1, |_, _, _| {}).expect("runs");
+        let two = run_suite(&suite, &cfg, &s, 2, |_, _, _| {}).expect("runs");
+        assert_eq!(one.rows.len(), 2);
+        for (a, b) in one.rows.iter().zip(&two.rows) {
+            assert_eq!(a.bests, b.bests, "threads change nothing");
+            assert_eq!(a.runs, 3);
+        }
+        assert!(one.markdown().contains("| branin | 2 |"));
+    }
 }

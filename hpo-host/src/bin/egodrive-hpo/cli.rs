@@ -182,6 +182,10 @@ enum BenchCmd {
     Optimizer(OptimizerArgs),
     /// One cold GP fit and one q-point proposal at given sizes.
     Timing(TimingArgs),
+    /// The optimiser on the standard suite of test functions: median, quartiles and successes
+    /// per function (Markdown on stdout, JSON with --json); `bench/ego_suite.py` runs the same
+    /// suite with Optuna, egobox and random search beside it.
+    Suite(SuiteArgs),
     /// Claims per second of a PostgreSQL store at several worker counts.
     Claims(crate::cluster::ClaimsArgs),
     /// PPO update throughput (samples/s) and end-to-end training throughput (env steps/s).
@@ -228,9 +232,14 @@ struct OptimizerArgs {
     /// Initial design size.
     #[arg(long, default_value_t = 20)]
     init: usize,
-    /// EGO iterations.
-    #[arg(long, default_value_t = 40)]
-    iters: usize,
+    /// Total evaluations per run, the initial design included (default 60: 20 initial + 40
+    /// more, 10 batches at q = 4). The JSON says what ran: init, batches, q, evaluations.
+    #[arg(long, conflicts_with = "iters")]
+    evals: Option<usize>,
+    /// Batches (asks of q points) after the initial design, instead of --evals: the budget is
+    /// then init + iters × q evaluations (`--iters 40 --q 4` is 180).
+    #[arg(long)]
+    iters: Option<usize>,
     /// Batch size q.
     #[arg(long, default_value_t = 4)]
     q: usize,
@@ -246,13 +255,51 @@ struct OptimizerArgs {
     /// Monte-Carlo samples of qEI.
     #[arg(long, default_value_t = 512)]
     mc_samples: usize,
-    /// Count runs below this (default: −3.2 for hartmann6, 0.4 for branin).
+    /// Count runs below this (default: the function's success threshold in `bench suite`,
+    /// e.g. −3.2 for hartmann6, 0.4 for branin).
     #[arg(long)]
     threshold: Option<f64>,
     /// Optimiser settings as a study's `[optimizer]` table (TOML; --strategy and
     /// --mc-samples are then ignored).
     #[arg(long)]
     optimizer: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct SuiteArgs {
+    /// Functions to run (default: the whole suite; comma-separated names).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    functions: Vec<SyntheticFunction>,
+    /// Initial design size.
+    #[arg(long, default_value_t = 20)]
+    init: usize,
+    /// Total evaluations per run, the initial design included.
+    #[arg(long, default_value_t = 60)]
+    evals: usize,
+    /// Batch size q.
+    #[arg(long, default_value_t = 4)]
+    q: usize,
+    /// Seeded runs per function.
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    seed_offset: u64,
+    /// Batch strategy.
+    #[arg(long, value_enum, default_value = "kriging-believer")]
+    strategy: StrategyArg,
+    /// Optimiser settings as a study's `[optimizer]` table (TOML; --strategy is then ignored).
+    #[arg(long)]
+    optimizer: Option<PathBuf>,
+    /// Runs at once (threads; per-ask times are then inflated on a loaded machine).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Also write the JSON report here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Print the suite's definition (domains, noise, thresholds, check values) as JSON and exit.
+    #[arg(long)]
+    list: bool,
 }
 
 #[derive(Args)]
@@ -297,6 +344,7 @@ pub fn run() -> Result<ExitCode> {
     match cli.command {
         Cmd::Bench(BenchCmd::Optimizer(a)) => bench_optimizer(a),
         Cmd::Bench(BenchCmd::Timing(a)) => bench_timing(a),
+        Cmd::Bench(BenchCmd::Suite(a)) => bench_suite(a),
         Cmd::Bench(BenchCmd::Claims(a)) => crate::cluster::bench_claims(a),
         Cmd::Bench(BenchCmd::Ppo(a)) => crate::policy::bench_ppo(a),
         Cmd::Bench(BenchCmd::Exploration(a)) => crate::policy::bench_exploration(a),
@@ -477,12 +525,16 @@ fn bench_optimizer(a: OptimizerArgs) -> Result<ExitCode> {
             a.function.space().check()?,
         ),
     };
-    let threshold = a.threshold.unwrap_or(match a.function {
-        SyntheticFunction::Hartmann6 => -3.2,
-        SyntheticFunction::Branin => 0.4,
+    let threshold = a.threshold.unwrap_or_else(|| {
+        bench::standard_suite().iter().find(|f| f.function == a.function).map_or(f64::NEG_INFINITY, |f| f.success_below)
     });
+    let evaluations = match (a.evals, a.iters) {
+        (_, Some(iters)) => a.init + iters * a.q,
+        (Some(evals), None) => evals,
+        (None, None) => 60,
+    };
     let settings =
-        BenchSettings { init: a.init, iters: a.iters, q: a.q, seeds: a.seeds, seed_offset: a.seed_offset, threshold };
+        BenchSettings { init: a.init, evaluations, q: a.q, seeds: a.seeds, seed_offset: a.seed_offset, threshold };
     let bar = indicatif::ProgressBar::new(a.seeds);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}")?);
     let report = bench::run_benchmark(&obj, &space, &config, &settings, |seed, best| {
@@ -491,6 +543,42 @@ fn bench_optimizer(a: OptimizerArgs) -> Result<ExitCode> {
     })?;
     bar.finish_and_clear();
     println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_suite(a: SuiteArgs) -> Result<ExitCode> {
+    let suite: Vec<bench::SuiteFunction> = bench::standard_suite()
+        .into_iter()
+        .filter(|f| a.functions.is_empty() || a.functions.contains(&f.function))
+        .collect();
+    if suite.is_empty() {
+        bail!("none of --functions is in the suite");
+    }
+    if a.list {
+        println!("{}", serde_json::to_string_pretty(&bench::suite_definition(&suite)?)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let config = optimizer_config(a.strategy, 512, a.optimizer.as_deref())?;
+    let settings = BenchSettings {
+        init: a.init,
+        evaluations: a.evals,
+        q: a.q,
+        seeds: a.seeds,
+        seed_offset: a.seed_offset,
+        threshold: f64::NEG_INFINITY,
+    };
+    let bar = indicatif::ProgressBar::new(suite.len() as u64 * a.seeds);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}")?);
+    let report = bench::run_suite(&suite, &config, &settings, a.jobs, |name, seed, best| {
+        bar.inc(1);
+        bar.set_message(format!("{name} seed {seed}: {best:.5}"));
+    })?;
+    bar.finish_and_clear();
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    print!("{}", report.markdown());
     Ok(ExitCode::SUCCESS)
 }
 
