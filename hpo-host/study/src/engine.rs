@@ -48,18 +48,62 @@ pub enum OutputTransform {
     /// rank). Heavy tails, such as a few deep basins in a flat landscape or a few diverged RL
     /// runs, then no longer make the GP overconfident elsewhere (Salinas et al. 2020).
     RankGauss,
-    /// Both: the first point of each batch comes from LogEI on the GP of the values (precise
-    /// convergence in the incumbent's basin), the other q − 1 from a more global LogEI (standard
+    /// Both: the first ⌈q/2⌉ points of each batch exploit, LogEI (Kriging believer) on the GP
+    /// of the values after the `power` transform (precise convergence in the incumbent's basin,
+    /// with heavy tails compressed); the other ⌊q/2⌋ explore, a more global LogEI (standard
     /// deviation × `explore_sd_scale`) on the GP of their Gaussian-copula transform, which keeps
     /// probing other basins. A single point (async asks) alternates between the two by the
-    /// parity of the number of observations.
+    /// parity of the number of observations. Measured on the 11-function suite
+    /// (`bench suite`, docs/ego-suite.md): one exploiting point of four on the untransformed
+    /// values left Rosenbrock, Hölder table and Rastrigin well behind.
     Portfolio,
+    /// Yeo–Johnson power transform of the standardised values, its exponent fitted by maximum
+    /// likelihood (HEBO's output warping): a long tail of bad values (Rosenbrock's walls, a
+    /// few diverged runs) is compressed, values near the best keep their spacing, and data that
+    /// is already Gaussian is left nearly as it is (exponent ≈ 1).
+    Power,
+}
+
+/// The Yeo–Johnson transform of `v` with exponent `lambda`.
+fn yeo_johnson(v: f64, lambda: f64) -> f64 {
+    if v >= 0.0 {
+        if lambda.abs() < 1e-9 { v.ln_1p() } else { ((v + 1.0).powf(lambda) - 1.0) / lambda }
+    } else if (lambda - 2.0).abs() < 1e-9 {
+        -(-v).ln_1p()
+    } else {
+        -((1.0 - v).powf(2.0 - lambda) - 1.0) / (2.0 - lambda)
+    }
+}
+
+/// Standardised values, Yeo–Johnson transformed with the exponent in `[−1, 2]` (grid of
+/// 0.05) that maximises the Gaussian profile log-likelihood.
+fn power_transform(values: &[f64]) -> Vec<f64> {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let sd = (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    if !(sd > 0.0 && sd.is_finite()) {
+        return values.to_vec();
+    }
+    let z: Vec<f64> = values.iter().map(|v| (v - mean) / sd).collect();
+    let jac: f64 = z.iter().map(|v| v.signum() * v.abs().ln_1p()).sum();
+    let loglik = |lambda: f64| {
+        let t: Vec<f64> = z.iter().map(|&v| yeo_johnson(v, lambda)).collect();
+        let m = t.iter().sum::<f64>() / n;
+        let var = t.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+        -0.5 * n * var.max(1e-300).ln() + (lambda - 1.0) * jac
+    };
+    let best = (0..=60)
+        .map(|k| -1.0 + 0.05 * k as f64)
+        .map(|l| (loglik(l), l))
+        .fold((f64::NEG_INFINITY, 1.0), |a, b| if b.0 > a.0 { b } else { a });
+    z.iter().map(|&v| yeo_johnson(v, best.1)).collect()
 }
 
 /// The transformed values (minimisation convention in, same order out).
 pub fn transform_outputs(values: &[f64], t: OutputTransform) -> Vec<f64> {
     match t {
         OutputTransform::Identity | OutputTransform::Portfolio => values.to_vec(),
+        OutputTransform::Power => power_transform(values),
         OutputTransform::RankGauss => {
             let n = values.len();
             let mut order: Vec<usize> = (0..n).collect();
@@ -355,7 +399,7 @@ impl Optimizer {
     }
 
     /// Fits the GP on the successful observations (after the configured output transform;
-    /// `portfolio` fits on the values themselves here).
+    /// `portfolio` fits on the values themselves here, without its `power` transform).
     pub fn fit(&mut self, seed: u64) -> Result<(GaussianProcess, FitSummary), AskError> {
         self.fit_with(seed, self.config.output_transform)
     }
@@ -395,7 +439,9 @@ impl Optimizer {
     /// proposal reproducible; a study derives it from its own seed and the trial number.
     pub fn ask(&mut self, q: usize, pending: &[Vec<f64>], seed: u64) -> Result<Proposal, AskError> {
         let transform = self.config.output_transform;
-        let (gp, mut fit) = self.fit(seed)?;
+        // The portfolio's exploiting GP models the power-transformed values (see `Portfolio`).
+        let exploit_t = if transform == OutputTransform::Portfolio { OutputTransform::Power } else { transform };
+        let (gp, mut fit) = self.fit_with(seed, exploit_t)?;
         let observed: Vec<Vec<f64>> = self.points.iter().chain(&self.failed).cloned().collect();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
         let (q_main, q_rank) = match transform {
@@ -406,7 +452,7 @@ impl Optimizer {
                     (0, 1)
                 }
             }
-            OutputTransform::Portfolio => (1, q - 1),
+            OutputTransform::Portfolio => (q.div_ceil(2), q / 2),
             _ => (q, 0),
         };
         let rank_gp = if q_rank > 0 {
@@ -545,9 +591,9 @@ mod tests {
         assert_eq!(margin, 0.25, "the documented default");
         for seed in 0..4 {
             let p = opt.ask(4, &[], seed).expect("proposes");
-            // Point 0 exploits (whole cube); points 1 and 2 explore the central box; point 3
+            // Points 0 and 1 exploit (whole cube); point 2 explores the central box; point 3
             // explores the whole cube.
-            for x in &p.points[1..3] {
+            for x in &p.points[2..3] {
                 assert!(x.iter().all(|&c| (margin..=1.0 - margin).contains(&c)), "seed {seed}: {x:?} outside the box");
             }
         }
@@ -563,6 +609,30 @@ mod tests {
         assert!((z[1] + z[4]).abs() < 1e-9, "not symmetric: {z:?}");
         let q = crate::acquisition::normal_quantile;
         assert!((z[2] - q(2.5 / 6.0)).abs() < 1e-12 && (z[0] - q(4.0 / 6.0)).abs() < 1e-12, "{z:?}");
+    }
+
+    #[test]
+    fn the_power_transform_is_monotone_and_compresses_a_heavy_tail() {
+        // Rosenbrock-like: most values small, a few huge.
+        let v: Vec<f64> = (0..40).map(|i| (i as f64 / 4.0).powi(4)).collect();
+        let t = transform_outputs(&v, OutputTransform::Power);
+        assert!(t.windows(2).all(|w| w[0] < w[1]), "not monotone: {t:?}");
+        // Standardised, the largest value is many sds out; transformed, it is not.
+        let z_max = {
+            let m = v.iter().sum::<f64>() / 40.0;
+            let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 40.0).sqrt();
+            (v[39] - m) / sd
+        };
+        let tm = t.iter().sum::<f64>() / 40.0;
+        let tsd = (t.iter().map(|x| (x - tm).powi(2)).sum::<f64>() / 40.0).sqrt();
+        assert!((t[39] - tm) / tsd < 0.7 * z_max, "tail not compressed: {} vs {z_max}", (t[39] - tm) / tsd);
+        // Symmetric data is left nearly linear (exponent near 1).
+        let lin: Vec<f64> = (0..41).map(|i| i as f64 - 20.0).collect();
+        let tl = transform_outputs(&lin, OutputTransform::Power);
+        let gaps: Vec<f64> = tl.windows(2).map(|w| w[1] - w[0]).collect();
+        let (lo, hi) = gaps.iter().fold((f64::MAX, f64::MIN), |(a, b), &g| (a.min(g), b.max(g)));
+        assert!(hi / lo < 1.5, "symmetric data was warped: gaps {lo}..{hi}");
+        assert_eq!(transform_outputs(&[2.0, 2.0], OutputTransform::Power), vec![2.0, 2.0], "constant data unchanged");
     }
 
     #[test]

@@ -1,12 +1,13 @@
 //! The Gaussian-process surrogate (ordinary kriging) on the unit cube.
 //!
 //! Model, on standardised outputs `z = (y − ȳ)/s_y`:
-//! `z = μ·1 + f + ε`, `Cov = σ² (R(θ) + λ I)`, with the paper's Gaussian ARD kernel
-//! `R_ik = exp(−Σ_j θ_j (x_ij − x_kj)²)` and a fitted nugget `λ`. The constant mean `μ` and the
+//! `z = μ·1 + f + ε`, `Cov = σ² (R(θ) + λ I)`, with an ARD kernel of
+//! `s_ik = Σ_j θ_j (x_ij − x_kj)²` — Matérn 5/2 by default, or the paper's Gaussian
+//! `R_ik = exp(−s_ik)` ([`Kernel`]) — and a fitted nugget `λ`. The constant mean `μ` and the
 //! process variance `σ²` are profiled out in closed form (GLS mean, `σ̂² = rᵀC⁻¹r / n`), so the
 //! concentrated negative log marginal likelihood is `n/2 · ln σ̂² + ½ ln|C|` (plus constants),
 //! minimised over `(ln θ, ln λ)` with analytic gradients,
-//! `∂/∂φ = ½ Σ_ik (C⁻¹ − ααᵀ/σ̂²)_ik ∂C_ik`, `∂C/∂ln θ_j = −θ_j D_j ∘ R`, `∂C/∂ln λ = λ I`,
+//! `∂/∂φ = ½ Σ_ik (C⁻¹ − ααᵀ/σ̂²)_ik ∂C_ik`, `∂C/∂ln θ_j = θ_j D_j ∘ dR/ds`, `∂C/∂ln λ = λ I`,
 //! by multistart projected L-BFGS. With many points the starts are screened on a random subset
 //! and the best are refined on all points. The Cholesky factorisation falls back to added
 //! jitter when `C` is not numerically positive definite, and the jitter used is reported.
@@ -41,6 +42,43 @@ pub struct GpSettings {
     pub max_iters: usize,
     /// Seed for the starts and the subset (default 0).
     pub seed: u64,
+    /// The correlation function (default `matern52`; `gaussian` is the paper's).
+    pub kernel: Kernel,
+}
+
+/// The correlation function of the inputs, of the scaled squared distance
+/// `s = Σ_j θ_j (x_j − x'_j)²` (length-scale `ℓ_j = 1/√(2θ_j)`, so `r = √(2s)` is the distance
+/// in length-scales).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kernel {
+    /// `exp(−s)`: the paper's squared-exponential (Gaussian) kernel, infinitely smooth.
+    Gaussian,
+    /// Matérn ν = 5/2, `(1 + √5 r + 5r²/3) e^{−√5 r}`: twice differentiable, the default of
+    /// BoTorch and Optuna's GP sampler; it does not force rugged or kinked functions (Ackley's
+    /// funnel, Rastrigin's and Levy's ripples) to be smooth at the data's scale. The default
+    /// since the 11-function suite (docs/ego-suite.md): the sum over functions of the gap to
+    /// the optimum, relative to random search's, fell from 2.67 to 2.30 on seeds 10–29.
+    #[default]
+    Matern52,
+}
+
+impl Kernel {
+    /// The correlation at scaled squared distance `s`, and `−dk/ds`.
+    #[inline]
+    fn eval(self, s: f64) -> (f64, f64) {
+        match self {
+            Kernel::Gaussian => {
+                let k = (-s).exp();
+                (k, k)
+            }
+            Kernel::Matern52 => {
+                let sr = (10.0 * s.max(0.0)).sqrt(); // √5 r with r = √(2s)
+                let e = (-sr).exp();
+                ((1.0 + sr + sr * sr / 3.0) * e, 5.0 / 3.0 * (1.0 + sr) * e)
+            }
+        }
+    }
 }
 
 impl Default for GpSettings {
@@ -52,6 +90,7 @@ impl Default for GpSettings {
             screening_points: 80,
             max_iters: 60,
             seed: 0,
+            kernel: Kernel::Matern52,
         }
     }
 }
@@ -210,8 +249,8 @@ impl PairDistances {
         PairDistances { n, d, diffs }
     }
 
-    /// Kernel values of all pairs and the covariance `R + λI`.
-    fn covariance(&self, theta: &[f64], nugget: f64) -> (Vec<f64>, DMatrix<f64>) {
+    /// `−dk/ds` of all pairs (the likelihood gradient's weights) and the covariance `R + λI`.
+    fn covariance(&self, kernel: Kernel, theta: &[f64], nugget: f64) -> (Vec<f64>, DMatrix<f64>) {
         let (n, d) = (self.n, self.d);
         let mut r = Vec::with_capacity(self.diffs.len() / d.max(1));
         let mut c = DMatrix::<f64>::zeros(n, n);
@@ -219,8 +258,8 @@ impl PairDistances {
         for i in 0..n {
             for k in 0..i {
                 let s: f64 = (0..d).map(|j| theta[j] * self.diffs[p * d + j]).sum();
-                let v = (-s).exp();
-                r.push(v);
+                let (v, dv) = kernel.eval(s);
+                r.push(dv);
                 c[(i, k)] = v;
                 c[(k, i)] = v;
                 p += 1;
@@ -285,12 +324,12 @@ fn derived(minv: &DMatrix<f64>, z: &DVector<f64>) -> (DVector<f64>, f64, f64, DV
 }
 
 /// Concentrated NLML and its gradient in `(ln θ, ln λ)`.
-fn nlml(pairs: &PairDistances, z: &DVector<f64>, logp: &[f64]) -> Option<(f64, Vec<f64>)> {
+fn nlml(pairs: &PairDistances, kernel: Kernel, z: &DVector<f64>, logp: &[f64]) -> Option<(f64, Vec<f64>)> {
     let d = pairs.d;
     let n = pairs.n;
     let theta: Vec<f64> = logp[..d].iter().map(|v| v.exp()).collect();
     let nugget = logp[d].exp();
-    let (r, c) = pairs.covariance(&theta, nugget);
+    let (r, c) = pairs.covariance(kernel, &theta, nugget);
     let chol = CholeskyFactor::new(&c)?;
     let log_det = chol.log_det();
     let cinv = chol.inverse();
@@ -331,6 +370,7 @@ fn nlml(pairs: &PairDistances, z: &DVector<f64>, logp: &[f64]) -> Option<(f64, V
 #[derive(Debug, Clone)]
 pub struct GaussianProcess {
     d: usize,
+    kernel: Kernel,
     x: Vec<f64>,
     z: DVector<f64>,
     y_mean: f64,
@@ -443,7 +483,7 @@ impl GaussianProcess {
                 .iter()
                 .enumerate()
                 .filter_map(|(k, x0)| {
-                    optim::minimize(|p| nlml(&sub_pairs, &sub_z, p), x0, &lo, &hi, &lb).map(|m| (m.f, m.x, k))
+                    optim::minimize(|p| nlml(&sub_pairs, s.kernel, &sub_z, p), x0, &lo, &hi, &lb).map(|m| (m.f, m.x, k))
                 })
                 .collect();
             // Refine on all points: the warm start (index 1) if given, and the best screened
@@ -464,7 +504,7 @@ impl GaussianProcess {
             let lb_full = LbfgsSettings { max_iters: s.max_iters.min(25), ftol: 1e-9, ..lb };
             for x0 in refine {
                 let t = std::time::Instant::now();
-                if let Some(m) = optim::minimize(|p| nlml(&full, &z, p), &x0, &lo, &hi, &lb_full) {
+                if let Some(m) = optim::minimize(|p| nlml(&full, s.kernel, &z, p), &x0, &lo, &hi, &lb_full) {
                     log::debug!(
                         "GP refine on {n} points: {} evals, {:.3} s, nlml {:.4}",
                         m.evals,
@@ -476,7 +516,7 @@ impl GaussianProcess {
             }
         } else {
             for x0 in &starts {
-                if let Some(m) = optim::minimize(|p| nlml(&full, &z, p), x0, &lo, &hi, &lb) {
+                if let Some(m) = optim::minimize(|p| nlml(&full, s.kernel, &z, p), x0, &lo, &hi, &lb) {
                     candidates.push((m.f, m.x));
                 }
             }
@@ -487,11 +527,16 @@ impl GaussianProcess {
             .ok_or(FitError::NoStartConverged { starts: starts.len() })?;
         let hyper = GpHyperparameters { theta: best.1[..d].iter().map(|v| v.exp()).collect(), nugget: best.1[d].exp() };
         log::debug!("GP fit: n = {n}, nlml = {:.4}, theta = {:?}, nugget = {:.3e}", best.0, hyper.theta, hyper.nugget);
-        Self::with_hyperparameters(x, y, hyper)
+        Self::with_kernel(x, y, hyper, s.kernel)
     }
 
-    /// Builds the GP at given hyperparameters, without fitting them.
+    /// Builds the GP at given hyperparameters, without fitting them (the default kernel).
     pub fn with_hyperparameters(x: &[Vec<f64>], y: &[f64], hyper: GpHyperparameters) -> Result<Self, FitError> {
+        Self::with_kernel(x, y, hyper, Kernel::default())
+    }
+
+    /// Builds the GP with `kernel` at given hyperparameters, without fitting them.
+    pub fn with_kernel(x: &[Vec<f64>], y: &[f64], hyper: GpHyperparameters, kernel: Kernel) -> Result<Self, FitError> {
         let d = validate(x, y)?;
         if hyper.theta.len() != d {
             return Err(FitError::DimensionMismatch { index: 0, got: d, expected: hyper.theta.len() });
@@ -500,12 +545,13 @@ impl GaussianProcess {
         let (z, y_mean, y_std) = standardise(y)?;
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let pairs = PairDistances::new(&flat, n, d);
-        let (_, c) = pairs.covariance(&hyper.theta, hyper.nugget);
+        let (_, c) = pairs.covariance(kernel, &hyper.theta, hyper.nugget);
         let (chol, jitter) = cholesky_with_jitter(c)?;
         let s = solve(&chol, &z);
         let nlml = 0.5 * n as f64 * s.sigma2.ln() + 0.5 * s.log_det;
         Ok(GaussianProcess {
             d,
+            kernel,
             x: flat,
             z,
             y_mean,
@@ -563,9 +609,25 @@ impl GaussianProcess {
             n,
             (0..n).map(|i| {
                 let s: f64 = (0..d).map(|j| self.hyper.theta[j] * (x[j] - self.x[i * d + j]).powi(2)).sum();
-                (-s).exp()
+                self.kernel.eval(s).0
             }),
         )
+    }
+
+    /// `−dk/ds` between `x` and every training point.
+    fn kernel_slope_row(&self, x: &[f64]) -> Vec<f64> {
+        let (d, n) = (self.d, self.len());
+        (0..n)
+            .map(|i| {
+                let s: f64 = (0..d).map(|j| self.hyper.theta[j] * (x[j] - self.x[i * d + j]).powi(2)).sum();
+                self.kernel.eval(s).1
+            })
+            .collect()
+    }
+
+    /// The kernel in use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
     }
 
     /// Posterior mean and latent variance at many points.
@@ -601,11 +663,13 @@ impl GaussianProcess {
         let u = 1.0 - self.cinv_one.dot(&r);
         let var = self.sigma2 * (1.0 - v.norm_squared() + u * u / self.one_cinv_one);
         let mean = self.mu + r.dot(&self.alpha);
+        let slope = self.kernel_slope_row(x);
         let mut d_mean = vec![0.0; d];
         let mut d_var = vec![0.0; d];
         for i in 0..n {
-            let coef_mean = self.alpha[i] * r[i];
-            let coef_var = (-2.0 * w[i] - 2.0 * u * self.cinv_one[i] / self.one_cinv_one) * r[i];
+            // dk/dx_j = −slope · 2θ_j (x_j − x_ij), with `dr` below carrying the −2θ_j (…).
+            let coef_mean = self.alpha[i] * slope[i];
+            let coef_var = (-2.0 * w[i] - 2.0 * u * self.cinv_one[i] / self.one_cinv_one) * slope[i];
             for j in 0..d {
                 let dr = -2.0 * self.hyper.theta[j] * (x[j] - self.x[i * d + j]);
                 d_mean[j] += coef_mean * dr;
@@ -639,7 +703,8 @@ impl GaussianProcess {
             for b in 0..=a {
                 let kab: f64 =
                     (0..self.d).map(|j| self.hyper.theta[j] * (points[a][j] - points[b][j]).powi(2)).sum::<f64>();
-                let c = self.sigma2 * ((-kab).exp() - v.row(a).dot(&v.row(b)) + u[a] * u[b] / self.one_cinv_one);
+                let c =
+                    self.sigma2 * (self.kernel.eval(kab).0 - v.row(a).dot(&v.row(b)) + u[a] * u[b] / self.one_cinv_one);
                 cov[(a, b)] = c * s2;
                 cov[(b, a)] = c * s2;
             }
@@ -682,7 +747,8 @@ impl GaussianProcess {
                 cov.view_mut((0, 0), (nf, nf)).copy_from(&cov_f);
                 for f in 0..nf {
                     let kxf: f64 = (0..self.d).map(|j| self.hyper.theta[j] * (x[j] - fixed[f][j]).powi(2)).sum();
-                    let v = self.sigma2 * ((-kxf).exp() - cross[(c, f)] + uc * uf[f] / self.one_cinv_one) * s2;
+                    let v =
+                        self.sigma2 * (self.kernel.eval(kxf).0 - cross[(c, f)] + uc * uf[f] / self.one_cinv_one) * s2;
                     cov[(nf, f)] = v;
                     cov[(f, nf)] = v;
                 }
@@ -726,6 +792,7 @@ impl GaussianProcess {
         xs.extend_from_slice(x);
         Ok(GaussianProcess {
             d: self.d,
+            kernel: self.kernel,
             x: xs,
             z,
             y_mean: self.y_mean,
@@ -809,15 +876,22 @@ mod tests {
         let pairs = PairDistances::new(&flat, 30, 3);
         let (z, _, _) = standardise(&y).expect("varied");
         let p0 = [0.3f64, 1.2, -0.5, (1e-2f64).ln()];
-        let (_, g) = nlml(&pairs, &z, &p0).expect("defined");
-        for j in 0..4 {
-            let h = 1e-6;
-            let mut a = p0;
-            a[j] += h;
-            let mut b = p0;
-            b[j] -= h;
-            let fd = (nlml(&pairs, &z, &a).expect("defined").0 - nlml(&pairs, &z, &b).expect("defined").0) / (2.0 * h);
-            assert!((fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()), "param {j}: analytic {} vs fd {fd}", g[j]);
+        for kernel in [Kernel::Gaussian, Kernel::Matern52] {
+            let f = |p: &[f64]| nlml(&pairs, kernel, &z, p).expect("defined");
+            let (_, g) = f(&p0);
+            for j in 0..4 {
+                let h = 1e-6;
+                let mut a = p0;
+                a[j] += h;
+                let mut b = p0;
+                b[j] -= h;
+                let fd = (f(&a).0 - f(&b).0) / (2.0 * h);
+                assert!(
+                    (fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "{kernel:?} param {j}: analytic {} vs fd {fd}",
+                    g[j]
+                );
+            }
         }
     }
 
@@ -825,23 +899,32 @@ mod tests {
     fn prediction_gradients_match_finite_differences() {
         let x = design(25, 2, 2);
         let y: Vec<f64> = x.iter().map(|p| branin01(p)).collect();
-        let gp = GaussianProcess::fit(&x, &y, &GpConfig::default(), None).expect("fits");
-        let x0 = [0.37, 0.61];
-        let pg = gp.predict_with_gradient(&x0);
-        let one = gp.predict(&[x0.to_vec()])[0];
-        assert!(
-            (one.0 - pg.mean).abs() < 1e-9 * (1.0 + one.0.abs()) && (one.1 - pg.variance).abs() < 1e-9 * (1.0 + one.1)
-        );
-        for j in 0..2 {
-            let h = 1e-5;
-            let mut a = x0.to_vec();
-            a[j] += h;
-            let mut b = x0.to_vec();
-            b[j] -= h;
-            let (pa, pb) = (gp.predict(&[a])[0], gp.predict(&[b])[0]);
-            let (fm, fv) = ((pa.0 - pb.0) / (2.0 * h), (pa.1 - pb.1) / (2.0 * h));
-            assert!((fm - pg.d_mean[j]).abs() < 1e-4 * (1.0 + fm.abs()), "mean {j}: {} vs {fm}", pg.d_mean[j]);
-            assert!((fv - pg.d_variance[j]).abs() < 1e-4 * (1.0 + fv.abs()), "var {j}: {} vs {fv}", pg.d_variance[j]);
+        for kernel in [Kernel::Gaussian, Kernel::Matern52] {
+            let cfg = GpSettings { kernel, ..GpSettings::default() }.check().expect("valid");
+            let gp = GaussianProcess::fit(&x, &y, &cfg, None).expect("fits");
+            assert_eq!(gp.kernel(), kernel);
+            let x0 = [0.37, 0.61];
+            let pg = gp.predict_with_gradient(&x0);
+            let one = gp.predict(&[x0.to_vec()])[0];
+            assert!(
+                (one.0 - pg.mean).abs() < 1e-9 * (1.0 + one.0.abs())
+                    && (one.1 - pg.variance).abs() < 1e-9 * (1.0 + one.1)
+            );
+            for j in 0..2 {
+                let h = 1e-5;
+                let mut a = x0.to_vec();
+                a[j] += h;
+                let mut b = x0.to_vec();
+                b[j] -= h;
+                let (pa, pb) = (gp.predict(&[a])[0], gp.predict(&[b])[0]);
+                let (fm, fv) = ((pa.0 - pb.0) / (2.0 * h), (pa.1 - pb.1) / (2.0 * h));
+                assert!((fm - pg.d_mean[j]).abs() < 1e-4 * (1.0 + fm.abs()), "mean {j}: {} vs {fm}", pg.d_mean[j]);
+                assert!(
+                    (fv - pg.d_variance[j]).abs() < 1e-4 * (1.0 + fv.abs()),
+                    "var {j}: {} vs {fv}",
+                    pg.d_variance[j]
+                );
+            }
         }
     }
 
@@ -870,28 +953,34 @@ mod tests {
         let theta = [2.0, 12.0];
         let nugget = 0.05;
         let n = 220;
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let (mut log_err_theta, mut log_err_nugget) = (vec![0.0; 2], 0.0);
-        let draws = 3;
-        for draw in 0..draws {
-            let x = design(n, 2, 100 + draw);
-            let flat: Vec<f64> = x.iter().flatten().copied().collect();
-            let (_, c) = PairDistances::new(&flat, n, 2).covariance(&theta, nugget);
-            let l = nalgebra::Cholesky::new(c).expect("positive definite").l();
-            let e = DVector::from_iterator(n, (0..n).map(|_| StandardNormal.sample(&mut rng)));
-            let y: Vec<f64> = (l * e).iter().map(|v| 3.0 + 2.0 * v).collect();
-            let gp = GaussianProcess::fit(&x, &y, &GpConfig::default(), None).expect("fits");
-            let h = gp.hyperparameters();
-            for j in 0..2 {
-                log_err_theta[j] += (h.theta[j] / theta[j]).ln() / draws as f64;
+        for kernel in [Kernel::Gaussian, Kernel::Matern52] {
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let (mut log_err_theta, mut log_err_nugget) = (vec![0.0; 2], 0.0);
+            let draws = 3;
+            let cfg = GpSettings { kernel, ..GpSettings::default() }.check().expect("valid");
+            for draw in 0..draws {
+                let x = design(n, 2, 100 + draw);
+                let flat: Vec<f64> = x.iter().flatten().copied().collect();
+                let (_, c) = PairDistances::new(&flat, n, 2).covariance(kernel, &theta, nugget);
+                let l = nalgebra::Cholesky::new(c).expect("positive definite").l();
+                let e = DVector::from_iterator(n, (0..n).map(|_| StandardNormal.sample(&mut rng)));
+                let y: Vec<f64> = (l * e).iter().map(|v| 3.0 + 2.0 * v).collect();
+                let gp = GaussianProcess::fit(&x, &y, &cfg, None).expect("fits");
+                let h = gp.hyperparameters();
+                for j in 0..2 {
+                    log_err_theta[j] += (h.theta[j] / theta[j]).ln() / draws as f64;
+                }
+                log_err_nugget += (h.nugget / nugget).ln() / draws as f64;
             }
-            log_err_nugget += (h.nugget / nugget).ln() / draws as f64;
+            // Mean log-ratio over the draws: within a factor 1.35 for θ, 1.5 for the nugget (1.6
+            // for both with Matérn, whose rougher draws pin the short length-scale and the
+            // nugget less sharply at this n; its likelihood gradient is checked exactly above).
+            let (tol, tol_nugget) = if kernel == Kernel::Gaussian { (1.35f64, 1.5f64) } else { (1.6, 1.6) };
+            for (j, e) in log_err_theta.iter().enumerate() {
+                assert!(e.abs() < tol.ln(), "{kernel:?} theta {j}: mean log ratio {e}");
+            }
+            assert!(log_err_nugget.abs() < tol_nugget.ln(), "{kernel:?} nugget: mean log ratio {log_err_nugget}");
         }
-        // Mean log-ratio over the draws: within a factor 1.35 for θ, 1.5 for the nugget.
-        for (j, e) in log_err_theta.iter().enumerate() {
-            assert!(e.abs() < 1.35f64.ln(), "theta {j}: mean log ratio {e}");
-        }
-        assert!(log_err_nugget.abs() < 1.5f64.ln(), "nugget: mean log ratio {log_err_nugget}");
     }
 
     #[test]

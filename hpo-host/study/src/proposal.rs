@@ -133,17 +133,36 @@ pub fn maximize_in<A: Acquisition, R: Rng + ?Sized>(
     rng: &mut R,
 ) -> Result<Vec<f64>, ProposeError> {
     let d = space.dim();
-    let (lo_c, hi_c) = (margin, 1.0 - margin);
+    maximize_box(acq, space, incumbents, known, settings, &vec![margin; d], &vec![1.0 - margin; d], rng)
+}
+
+/// [`maximize`] inside the box `[lo, hi]` (a sub-box of the unit cube).
+#[allow(clippy::too_many_arguments)]
+pub fn maximize_box<A: Acquisition, R: Rng + ?Sized>(
+    acq: &A,
+    space: &SearchSpace,
+    incumbents: &[Vec<f64>],
+    known: &[Vec<f64>],
+    settings: &MaximizerSettings,
+    lo: &[f64],
+    hi: &[f64],
+    rng: &mut R,
+) -> Result<Vec<f64>, ProposeError> {
+    let d = space.dim();
     let mut cands: Vec<Vec<f64>> = (0..settings.random_candidates)
-        .map(|_| (0..d).map(|_| lo_c + (hi_c - lo_c) * rng.random::<f64>()).collect())
+        .map(|_| (0..d).map(|j| lo[j] + (hi[j] - lo[j]) * rng.random::<f64>()).collect())
         .collect();
     for inc in incumbents.iter().take(settings.incumbents) {
         for k in 0..settings.local_candidates {
             // Scales from 0.1 down to 0.001 of the cube, so both basins and the optimum's
             // neighbourhood are sampled.
             let sd = 0.1 * 0.01f64.powf(k as f64 / settings.local_candidates.max(1) as f64);
-            cands
-                .push(inc.iter().map(|&c| (c + sd * rng.sample::<f64, _>(StandardNormal)).clamp(lo_c, hi_c)).collect());
+            cands.push(
+                inc.iter()
+                    .enumerate()
+                    .map(|(j, &c)| (c + sd * rng.sample::<f64, _>(StandardNormal)).clamp(lo[j], hi[j]))
+                    .collect(),
+            );
         }
     }
     let cands: Vec<Vec<f64>> = cands.into_iter().map(|c| space.snap(&c)).collect();
@@ -170,8 +189,6 @@ pub fn maximize_in<A: Acquisition, R: Rng + ?Sized>(
             }
         }
     }
-    let lo = vec![lo_c; d];
-    let hi = vec![hi_c; d];
     let mut refined: Vec<(f64, Vec<f64>)> = Vec::new();
     for &s in &starts {
         let x0 = &cands[s];
@@ -179,8 +196,8 @@ pub fn maximize_in<A: Acquisition, R: Rng + ?Sized>(
             Some(_) => optim::minimize(
                 |x| acq.value_and_gradient(x).map(|(v, g)| (-v, g.into_iter().map(|c| -c).collect())),
                 x0,
-                &lo,
-                &hi,
+                lo,
+                hi,
                 &LbfgsSettings { max_iters: 50, gtol: 1e-9, ftol: 1e-12, ..Default::default() },
             )
             .map(|m| m.x),
@@ -252,6 +269,15 @@ pub struct BatchContext<'a> {
     pub central_margin: f64,
 }
 
+impl BatchContext<'_> {
+    /// The box the `k`-th point of the batch is searched in.
+    fn search_box(&self, k: usize) -> (Vec<f64>, Vec<f64>) {
+        let d = self.space.dim();
+        let m = if k < self.central_points { self.central_margin } else { 0.0 };
+        (vec![m; d], vec![1.0 - m; d])
+    }
+}
+
 /// Proposes `q` new points with `strategy`, treating `pending` as already chosen.
 pub fn propose_batch<R: Rng + ?Sized>(
     ctx: &BatchContext<'_>,
@@ -283,14 +309,15 @@ pub fn propose_batch<R: Rng + ?Sized>(
                 gp = gp.condition(p, v)?;
             }
             for k in 0..q {
-                let margin = if k < ctx.central_points { ctx.central_margin } else { 0.0 };
-                let x = maximize_in(
+                let (lo, hi) = ctx.search_box(k);
+                let x = maximize_box(
                     &LogEi::new(&gp, best).with_sd_scale(ctx.sd_scale),
                     ctx.space,
                     &incumbents,
                     &known,
                     settings,
-                    margin,
+                    &lo,
+                    &hi,
                     rng,
                 )?;
                 if k + 1 < q {
@@ -303,22 +330,23 @@ pub fn propose_batch<R: Rng + ?Sized>(
         }
         BatchStrategy::MonteCarloQei { samples } => {
             for k in 0..q {
-                let margin = if k < ctx.central_points { ctx.central_margin } else { 0.0 };
+                let (lo, hi) = ctx.search_box(k);
                 let fixed: Vec<Vec<f64>> = ctx.pending.iter().chain(&chosen).cloned().collect();
                 let x = if fixed.is_empty() {
                     // qEI of one point is EI: use the analytic criterion and its gradient.
-                    maximize_in(
+                    maximize_box(
                         &LogEi::new(ctx.gp, best).with_sd_scale(ctx.sd_scale),
                         ctx.space,
                         &incumbents,
                         &known,
                         settings,
-                        margin,
+                        &lo,
+                        &hi,
                         rng,
                     )?
                 } else {
                     let acq = MonteCarloQei::new(ctx.gp, best, fixed, *samples, rng);
-                    maximize_in(&acq, ctx.space, &incumbents, &known, settings, margin, rng)?
+                    maximize_box(&acq, ctx.space, &incumbents, &known, settings, &lo, &hi, rng)?
                 };
                 known.push(x.clone());
                 chosen.push(x);
