@@ -554,8 +554,10 @@ fn bench_suite(a: SuiteArgs) -> Result<ExitCode> {
     if suite.is_empty() {
         bail!("none of --functions is in the suite");
     }
+    // Written through `writeln!` so a closed pipe (`… | head`) is an error `main` ends quietly on.
+    let mut out = std::io::stdout().lock();
     if a.list {
-        println!("{}", serde_json::to_string_pretty(&bench::suite_definition(&suite)?)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&bench::suite_definition(&suite)?)?)?;
         return Ok(ExitCode::SUCCESS);
     }
     let config = optimizer_config(a.strategy, 512, a.optimizer.as_deref())?;
@@ -578,7 +580,7 @@ fn bench_suite(a: SuiteArgs) -> Result<ExitCode> {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    print!("{}", report.markdown());
+    write!(out, "{}", report.markdown())?;
     Ok(ExitCode::SUCCESS)
 }
 
