@@ -242,8 +242,8 @@ pub enum Preset {
     /// cores.
     QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
-    /// steps (27–37 s on 2 cores), so the 10-trial quick study, two at a time, takes 2 min
-    /// 38 s (measured: README, the study's figures).
+    /// steps (27–39 s on 2 cores), so the 10-trial quick study, two at a time, takes 2 min
+    /// 46 s (measured: README, the study's figures).
     QuickTrial,
     /// The paper: 84×84, 256-unit heads, 300 updates, buffer 20 × batch.
     Paper,

@@ -12,7 +12,7 @@ use egodrive_study::study::{BudgetSpec, Schedule, StudySpec};
 /// Named, complete studies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum StudyPreset {
-    /// A complete study on the built-in simulator (README's main command): 2 min 38 s on 2 cores, measured.
+    /// A complete study on the built-in simulator (README's main command): 2 min 46 s on 2 cores, measured.
     Quick,
     /// The paper: 200 LHS + 200 EGO trials, q = 4, 8 workers initially, then 4.
     Paper,
@@ -30,7 +30,7 @@ impl StudyPreset {
                 initial_workers: Some(2),
                 q: Some(2),
                 schedule: Schedule::Batch,
-                // 6 LHS + 4 EGO trials of 15 PPO updates each, two at a time: 2 min 38 s on 2 cores.
+                // 6 LHS + 4 EGO trials of 15 PPO updates each, two at a time: 2 min 46 s on 2 cores.
                 budget: BudgetSpec { total: 10, initial: Some(6), initial_fraction: None },
                 objective: ObjectiveSpec::PpoTrainer {
                     preset: Some(Preset::QuickTrial.name().into()),
