@@ -611,13 +611,8 @@ fn eval_synthetic(a: EvalSyntheticArgs) -> Result<ExitCode> {
 }
 
 fn train(a: TrainArgs) -> Result<ExitCode> {
-    let mut cfg = match (&a.config, &a.preset) {
-        (Some(path), _) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
-        }
-        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
-        (None, None) => bail!("give --config FILE or --preset NAME"),
+    let Some(mut cfg) = crate::policy::training_config(a.config.as_deref(), a.preset.as_deref())? else {
+        bail!("give --config FILE or --preset NAME")
     };
     if let Some(n) = a.updates {
         cfg.ppo.max_updates = n;

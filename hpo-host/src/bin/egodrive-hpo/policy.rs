@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use egodrive_ppo::eval::{HELD_OUT_SEED_BASE, Reference, adopt_recorded_settings, evaluate_driver, evaluate_policy};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `eval`.
@@ -52,17 +52,25 @@ pub enum SettingsFrom {
     Config,
 }
 
+/// The training config a command names: the TOML file at `path`, else the preset `preset`,
+/// else `None`.
+pub fn training_config(path: Option<&Path>, preset: Option<&str>) -> Result<Option<egodrive_ppo::TrainConfig>> {
+    Ok(match (path, preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            Some(egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?)
+        }
+        (None, Some(name)) => Some(egodrive_ppo::TrainConfig::preset(name.parse()?)),
+        (None, None) => None,
+    })
+}
+
 /// Runs `eval`, printing the evaluation as JSON.
 pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     let beside = a.policy.parent().map(|d| d.join("config.toml")).filter(|p| p.exists());
-    let mut cfg = match (a.config.or(if a.preset.is_none() { beside } else { None }), &a.preset) {
-        (Some(path), _) => {
-            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
-        }
-        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
-        (None, None) => egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick),
-    };
+    let path = a.config.or(if a.preset.is_none() { beside } else { None });
+    let mut cfg = training_config(path.as_deref(), a.preset.as_deref())?
+        .unwrap_or_else(|| egodrive_ppo::TrainConfig::preset(egodrive_ppo::Preset::Quick));
     if let Some(n) = a.max_episode_steps {
         cfg.sim.max_episode_steps = n;
     }
@@ -141,13 +149,8 @@ pub struct StampArgs {
 /// Runs `stamp`: records a config's runtime settings in a weight file (format version 4), so
 /// the node and `eval` run the policy with them without being told.
 pub fn stamp(a: StampArgs) -> Result<ExitCode> {
-    let cfg = match (&a.config, &a.preset) {
-        (Some(path), _) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            egodrive_ppo::TrainConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
-        }
-        (None, Some(name)) => egodrive_ppo::TrainConfig::preset(name.parse()?),
-        (None, None) => anyhow::bail!("give --config FILE or --preset NAME: the settings the policy was trained with"),
+    let Some(cfg) = training_config(a.config.as_deref(), a.preset.as_deref())? else {
+        anyhow::bail!("give --config FILE or --preset NAME: the settings the policy was trained with")
     };
     let weights = std::fs::read(&a.policy).with_context(|| format!("reading {}", a.policy.display()))?;
     let aligned = egodrive_shared::weights::AlignedBytes::from_slice(&weights);
