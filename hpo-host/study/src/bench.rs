@@ -207,21 +207,11 @@ fn run_one(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut opt = Optimizer::new(space.clone(), *config, Direction::Minimize);
     let design = MaximinLatinHypercube::default().sample(settings.init, space.dim(), &mut rng);
-    let mut count = 0u64;
-    let (mut best, mut best_at) = (f64::INFINITY, 0usize);
-    let mut best_point: Vec<f64> = Vec::new();
+    let mut run = Incumbent { evaluations: 0, best: f64::INFINITY, best_at: 0, best_point: Vec::new() };
     for u in design {
-        let u = space.snap(&u);
-        let v = evaluate(obj, space, &u, count, seed)?;
-        count += 1;
-        if v < best {
-            best = v;
-            best_at = count as usize;
-            best_point = u.clone();
-        }
-        opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })?;
+        run.evaluate_and_tell(&mut opt, obj, space, space.snap(&u), seed)?;
     }
-    let best_initial = best;
+    let best_initial = run.best;
     let (mut fit_s, mut prop_s, mut r2) = (0.0, 0.0, f64::NAN);
     let batches = batch_sizes(settings.init, settings.evaluations, settings.q);
     for (it, &q) in batches.iter().enumerate() {
@@ -232,16 +222,10 @@ fn run_one(
         prop_s += p.propose_seconds;
         r2 = p.fit.loo_r2;
         for u in p.points {
-            let v = evaluate(obj, space, &u, count, seed)?;
-            count += 1;
-            if v < best {
-                best = v;
-                best_at = count as usize;
-                best_point = u.clone();
-            }
-            opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })?;
+            run.evaluate_and_tell(&mut opt, obj, space, u, seed)?;
         }
     }
+    let Incumbent { best, best_at, best_point, .. } = run;
     let asks = batches.len().max(1) as f64;
     let best_noiseless = match obj {
         BenchObjective::Synthetic(s) => Some(s.function.eval(&space.from_unit(&best_point))?),
@@ -257,6 +241,36 @@ fn run_one(
         mean_propose_s: prop_s / asks,
         last_loo_r2: r2,
     })
+}
+
+/// One run's evaluations so far and its best one.
+struct Incumbent {
+    evaluations: u64,
+    best: f64,
+    /// 1-based evaluation number of `best`.
+    best_at: usize,
+    best_point: Vec<f64>,
+}
+
+impl Incumbent {
+    /// Evaluates `u`, keeps it if it is the best so far, and tells the optimiser.
+    fn evaluate_and_tell(
+        &mut self,
+        opt: &mut Optimizer,
+        obj: &BenchObjective,
+        space: &SearchSpace,
+        u: Vec<f64>,
+        seed: u64,
+    ) -> Result<(), BenchError> {
+        let v = evaluate(obj, space, &u, self.evaluations, seed)?;
+        self.evaluations += 1;
+        if v < self.best {
+            self.best = v;
+            self.best_at = self.evaluations as usize;
+            self.best_point = u.clone();
+        }
+        opt.tell(u, v).map_err(|source| BenchError::Tell { seed, source })
+    }
 }
 
 fn objective_name(obj: &BenchObjective) -> String {
