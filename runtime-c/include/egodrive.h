@@ -155,7 +155,8 @@ enum EgodriveStatus
   EGODRIVE_STATUS_WEIGHTS_BAD_SETTINGS = 23,
   /**
    * Config: the trajectory config has a non-finite or non-positive value, or a lateral
-   * frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
+   * frame that is none of `EgodriveLateralFrame_EGO`, `EgodriveLateralFrame_LANE` and
+   * `EgodriveLateralFrame_LANE_TARGETS`.
    */
   EGODRIVE_STATUS_TRAJECTORY_CONFIG = 30,
   /**
@@ -303,6 +304,13 @@ typedef uint32_t EgodriveLateralFrame;
  * all zeros follows the lane, a held offset of one lane width changes lanes.
  */
 #define EgodriveLateralFrame_LANE 1
+/**
+ * The lane frame, the outputs read as targets: each knot's offset and speed are where the
+ * plan should head, and the runtime approaches them from where the car is within budgets
+ * inside the safety limits (`egodrive_runtime::approach`), so every output is a plan
+ * the limits accept and a held offset is a smooth lane change.
+ */
+#define EgodriveLateralFrame_LANE_TARGETS 2
 
 /**
  * How the 12 network outputs become knots (DESIGN §3). `#[repr(C)]`: the C interface

@@ -54,7 +54,8 @@ pub enum EgodriveStatus {
     /// Weight file: the runtime settings it records are not usable.
     WeightsBadSettings = 23,
     /// Config: the trajectory config has a non-finite or non-positive value, or a lateral
-    /// frame that is neither `EgodriveLateralFrame_EGO` nor `EgodriveLateralFrame_LANE`.
+    /// frame that is none of `EgodriveLateralFrame_EGO`, `EgodriveLateralFrame_LANE` and
+    /// `EgodriveLateralFrame_LANE_TARGETS`.
     TrajectoryConfig = 30,
     /// Config: the safety limits have a non-finite or non-positive value.
     SafetyLimits = 31,

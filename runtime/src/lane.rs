@@ -31,7 +31,7 @@ pub enum KnotFrame {
 impl KnotFrame {
     /// The frame `frame` names, with `lane` as the observation reports it.
     pub fn new(frame: LateralFrame, lane: &LaneModel) -> Self {
-        if frame == LateralFrame::LANE { KnotFrame::Lane(*lane) } else { KnotFrame::Ego }
+        if frame.is_lane_relative() { KnotFrame::Lane(*lane) } else { KnotFrame::Ego }
     }
 
     /// The ego-frame point [x, y] of the knot `s` m along the frame's axis and `n` m to its

@@ -11,6 +11,8 @@
 //!   dκ/ds;
 //! - [`lane`]: the frame of the knots' lateral offsets ([`KnotFrame`]: the current lane's
 //!   centre line, from the observation's lane model, or the car's own axis);
+//! - [`approach`]: the outputs read as targets, approached from the car's state within
+//!   budgets inside the limits (the lane-targets frame);
 //! - [`trajectory`]: 12 outputs → 6 knots → 23×10 trajectory ([`expand`]);
 //! - [`safety`]: the [`SafetyCage`] and its minimum-risk manoeuvre;
 //! - [`runtime`]: [`Runtime::new`] validates once, [`Runtime::step`] never fails (and, for a
@@ -33,6 +35,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod approach;
 pub mod lane;
 pub mod policy;
 pub mod runtime;

@@ -26,10 +26,11 @@
 use egodrive_shared::camera::PixelPoint;
 use egodrive_shared::dims::{ACTION_DIM, IMAGE_CHANNELS, IMAGE_HEIGHT, IMAGE_WIDTH};
 use egodrive_shared::{
-    CameraModel, Class, EgoState, MESSAGE_VERSION, Observation, SafetyFlags, SafetyLimits, SafetyReport, SafetyRule,
-    SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
+    CameraModel, Class, EgoState, LaneModel, LateralFrame, MESSAGE_VERSION, Observation, SafetyFlags, SafetyLimits,
+    SafetyReport, SafetyRule, SegmentationImage, Trajectory, TrajectoryConfig, TrajectoryPoint,
 };
 
+use crate::approach::{ARC_SPEED, BUDGET_SCALES, approach, arc_curvature, arc_offsets};
 use crate::lane::KnotFrame;
 use crate::speed::{BrakingProfile, SpeedProfile};
 use crate::spline::Path;
@@ -100,6 +101,17 @@ struct LimitRepair {
     frame: KnotFrame,
 }
 
+/// What the lane-targets frame's approach made of the targets
+/// ([`SafetyCage::approach_targets`]). One lives on the stack per step (no heap to box the
+/// larger variant in).
+#[allow(clippy::large_enum_variant)]
+enum Approached {
+    /// Knots for rule 3 to check (and repair, where they still break a limit).
+    Knots(Knots),
+    /// A slow car's arc, already within every limit.
+    Arc(LimitRepair),
+}
+
 /// How a trajectory was produced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
@@ -132,7 +144,7 @@ impl SafetyCage {
         {
             return Err(SafetyRule::InputInvalid);
         }
-        if self.trajectory.lateral_frame == egodrive_shared::LateralFrame::LANE && !obs.lane.is_plausible() {
+        if self.trajectory.lateral_frame.is_lane_relative() && !obs.lane.is_plausible() {
             return Err(SafetyRule::InputInvalid);
         }
         let max_age_ns = (self.limits.max_observation_age as f64 * 1e9) as u64;
@@ -284,6 +296,54 @@ impl SafetyCage {
         Plan { path: Path::Arc { curvature: k }, profile, point_dt: point_dt(&self.trajectory) }.sample()
     }
 
+    /// What the car can follow toward `targets` (the lane-targets frame): the plan of the
+    /// boldest of the [`BUDGET_SCALES`] that keeps every limit, else an arc that turns the car
+    /// toward the first target ([`arc_curvature`]), or half that bend, or straight ahead, at
+    /// the gentlest speeds, whichever first keeps them; else the gentlest plan, for rule 3 to
+    /// repair. Below [`ARC_SPEED`] the arcs come first: a slow car's knots lie centimetres
+    /// apart, where a spline's bends break the curvature-rate limit, and a car at rest angled
+    /// across its lane can turn back only by starting on an arc.
+    fn approach_targets(&self, targets: &Knots, ego: &EgoState, lane: &LaneModel, frame: &KnotFrame) -> Approached {
+        let cfg = &self.trajectory;
+        let v0 = ego.speed.max(0.0);
+        let keeps = |t: &Trajectory| self.limit_violations(t, v0).is_empty();
+        let arcs = |knots: &Knots| -> Option<Approached> {
+            let along = Plan::knot_distances(knots, v0, cfg);
+            let v_peak = knots.speed.iter().fold(v0, |a, b| a.max(*b));
+            for share in [1.0, 0.5, 0.0] {
+                let kappa = arc_curvature(targets.lateral[0], lane, &self.limits, v_peak, share);
+                let arc = Knots { lateral: arc_offsets(kappa, &along), ..*knots };
+                let mut plan = Plan::from_knots(&arc, v0, &KnotFrame::Ego, cfg);
+                plan.path = Path::Arc { curvature: kappa };
+                let trajectory = plan.sample();
+                if keeps(&trajectory) {
+                    return Some(Approached::Arc(LimitRepair {
+                        knots: arc,
+                        plan,
+                        trajectory,
+                        blend: 1.0,
+                        violated: SafetyFlags::NONE,
+                        frame: KnotFrame::Ego,
+                    }));
+                }
+            }
+            None
+        };
+        if v0 < ARC_SPEED
+            && let Some(found) = arcs(&approach(targets, ego, lane, &self.limits, cfg, 1.0))
+        {
+            return found;
+        }
+        let mut knots = *targets;
+        for scale in BUDGET_SCALES {
+            knots = approach(targets, ego, lane, &self.limits, cfg, scale);
+            if keeps(&Plan::from_knots(&knots, v0, frame, cfg).sample()) {
+                return Approached::Knots(knots);
+            }
+        }
+        arcs(&knots).unwrap_or(Approached::Knots(knots))
+    }
+
     /// Rules 2–6 for a valid observation: turns the policy's `action` into the trajectory
     /// to execute, recording what acted in `report`.
     pub fn apply(
@@ -307,9 +367,17 @@ impl SafetyCage {
         }
         let v0 = obs.ego.speed.max(0.0);
         let cfg = &self.trajectory;
-        let knots = Knots::from_action(&clamped, cfg);
+        let mut knots = Knots::from_action(&clamped, cfg);
         let frame = KnotFrame::new(cfg.lateral_frame, &obs.lane);
-        let repair = match self.repair_limits(&knots, v0, &frame) {
+        let mut arc = None;
+        if cfg.lateral_frame == LateralFrame::LANE_TARGETS {
+            // The outputs are targets (the action's meaning, not a rule).
+            match self.approach_targets(&knots, &obs.ego, &obs.lane, &frame) {
+                Approached::Knots(k) => knots = k,
+                Approached::Arc(plan) => arc = Some(plan),
+            }
+        }
+        let repair = match arc.map_or_else(|| self.repair_limits(&knots, v0, &frame), Ok) {
             Ok(repair) => repair,
             Err(violated) => {
                 report.flags.0 |= violated.0;
@@ -627,4 +695,42 @@ fn wrap_angle(a: f32) -> f32 {
     }
     let w = a - TAU * libm::floorf((a + PI) / TAU);
     if w <= -PI { w + TAU } else { w }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every output, in every lane state and at every speed, is a plan within every limit:
+    /// the approach, not the cage's repair, makes it one (rule 3 then has nothing to do).
+    #[test]
+    fn every_output_becomes_a_plan_within_every_limit() {
+        let limits = SafetyLimits::default();
+        let cfg = TrajectoryConfig { lateral_frame: egodrive_shared::LateralFrame::LANE_TARGETS, ..Default::default() };
+        let cage = SafetyCage { limits, camera: Default::default(), trajectory: cfg };
+        let mut seed = 12345u64;
+        let mut unit = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            ((seed >> 11) as f32 / (1u64 << 53) as f32) * 2.0 - 1.0
+        };
+        for v0 in [0.0f32, 0.5, 2.0, 5.0, 10.0, 15.0, 20.0] {
+            for _ in 0..150 {
+                let action: [f32; 12] = core::array::from_fn(|_| unit());
+                let mut lane = LaneModel::centred(3.5);
+                lane.center_offset = 1.5 * unit();
+                lane.heading = 0.2 * unit();
+                lane.curvature = 0.01 * unit();
+                let ego = EgoState { speed: v0, accel: 2.0 * unit(), yaw_rate: 0.2 * unit(), ..EgoState::default() };
+                let frame = KnotFrame::Lane(lane);
+                let trajectory = match cage.approach_targets(&Knots::from_action(&action, &cfg), &ego, &lane, &frame) {
+                    Approached::Knots(k) => Plan::from_knots(&k, v0, &frame, &cfg).sample(),
+                    Approached::Arc(repair) => repair.trajectory,
+                };
+                let broken = cage.limit_violations(&trajectory, v0);
+                assert!(broken.is_empty(), "v0 {v0}, action {action:?}, lane {lane:?}: {broken:?}");
+            }
+        }
+    }
 }

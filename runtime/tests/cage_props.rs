@@ -111,8 +111,14 @@ proptest! {
         future in prop::bool::weighted(0.05),
         noise in prop::array::uniform12(wild_f32()),
         scene in scene_strategy(),
+        targets in prop::bool::ANY,
     ) {
-        let mut rt = Runtime::new(weights(), RuntimeConfig::default()).unwrap();
+        // Both lane frames: knots where the plan must pass, and knots read as targets.
+        let mut config = RuntimeConfig::default();
+        if targets {
+            config.trajectory.lateral_frame = egodrive_shared::LateralFrame::LANE_TARGETS;
+        }
+        let mut rt = Runtime::new(weights(), config).unwrap();
         let stamp = if future { NOW + 1_000_000 } else { NOW - age_ms * 1_000_000 };
         let ego = EgoState { speed, accel, yaw_rate, steering, timestamp_ns: stamp };
         let obs = Observation::new(0, 7, stamp, ego, render(&scene));

@@ -22,10 +22,21 @@ impl LateralFrame {
     /// Offsets from the current lane's centre line, along the lane ([`crate::LaneModel`]):
     /// all zeros follows the lane, a held offset of one lane width changes lanes.
     pub const LANE: LateralFrame = LateralFrame(1);
+    /// The lane frame, the outputs read as targets: each knot's offset and speed are where the
+    /// plan should head, and the runtime approaches them from where the car is within budgets
+    /// inside the safety limits (`egodrive_runtime::approach`), so every output is a plan
+    /// the limits accept and a held offset is a smooth lane change.
+    pub const LANE_TARGETS: LateralFrame = LateralFrame(2);
 
     /// Whether this is one of the frames above.
     pub const fn is_known(self) -> bool {
-        self.0 == Self::EGO.0 || self.0 == Self::LANE.0
+        self.0 == Self::EGO.0 || self.0 == Self::LANE.0 || self.0 == Self::LANE_TARGETS.0
+    }
+
+    /// Whether offsets are measured from the lane's centre line (so the observation must
+    /// carry a plausible lane model).
+    pub const fn is_lane_relative(self) -> bool {
+        self.0 == Self::LANE.0 || self.0 == Self::LANE_TARGETS.0
     }
 
     /// Its name in config files.
@@ -33,6 +44,7 @@ impl LateralFrame {
         match self.0 {
             0 => "ego",
             1 => "lane",
+            2 => "lane-targets",
             _ => "unknown",
         }
     }
@@ -50,13 +62,14 @@ impl<'de> Deserialize<'de> for LateralFrame {
         impl serde::de::Visitor<'_> for Name {
             type Value = LateralFrame;
             fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-                f.write_str("\"lane\" or \"ego\"")
+                f.write_str("\"lane\", \"lane-targets\" or \"ego\"")
             }
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<LateralFrame, E> {
                 match v {
                     "lane" => Ok(LateralFrame::LANE),
+                    "lane-targets" => Ok(LateralFrame::LANE_TARGETS),
                     "ego" => Ok(LateralFrame::EGO),
-                    other => Err(E::unknown_variant(other, &["lane", "ego"])),
+                    other => Err(E::unknown_variant(other, &["lane", "lane-targets", "ego"])),
                 }
             }
         }
