@@ -4,7 +4,7 @@
 
 use egodrive_runtime::SafetyCage;
 use egodrive_shared::dims::{ACTION_DIM, KNOTS};
-use egodrive_shared::{Command, SafetyLimits};
+use egodrive_shared::{Command, LateralFrame, SafetyLimits};
 
 use super::baseline::{BaselineConfig, BaselineDriver};
 use super::{Driver, answer};
@@ -80,10 +80,14 @@ impl CagedDriver {
         let horizon = KNOTS as f32 * cfg.knot_dt;
         let (up, down) = (0.5 * self.cage.limits.max_accel, 0.8 * self.cage.limits.comfort_decel);
         let accel = ((intent.speed - v0) / horizon).clamp(-down, up);
+        // Read as targets, the speed is the chosen one; the runtime ramps to it.
+        let targets = cfg.lateral_frame == LateralFrame::LANE_TARGETS;
         core::array::from_fn(|i| {
             let t = (i / 2 + 1) as f32 * cfg.knot_dt;
             if i % 2 == 0 {
                 (offset / cfg.lateral_range).clamp(-1.0, 1.0)
+            } else if targets {
+                (2.0 * intent.speed / cfg.speed_range - 1.0).clamp(-1.0, 1.0)
             } else {
                 let v = (v0 + accel * t).max(0.0);
                 (2.0 * v / cfg.speed_range - 1.0).clamp(-1.0, 1.0)

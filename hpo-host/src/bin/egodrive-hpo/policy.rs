@@ -186,6 +186,9 @@ pub struct BenchExplorationArgs {
     /// Replaces the preset's `ppo.lateral_noise_growth`.
     #[arg(long)]
     lateral_noise_growth: Option<f32>,
+    /// Replaces the preset's `sim.trajectory.lateral_frame`: `ego`, `lane` or `lane-targets`.
+    #[arg(long)]
+    lateral_frame: Option<String>,
 }
 
 /// Runs `bench exploration`, printing JSON.
@@ -203,9 +206,17 @@ pub fn bench_exploration(a: BenchExplorationArgs) -> Result<ExitCode> {
     if let Some(g) = a.lateral_noise_growth {
         cfg.ppo.lateral_noise_growth = g;
     }
+    if let Some(f) = &a.lateral_frame {
+        cfg.sim.trajectory.lateral_frame =
+            serde_json::from_value(serde_json::json!(f)).map_err(|e| anyhow::anyhow!("--lateral-frame {f:?}: {e}"))?;
+    }
     cfg.check()?;
     let kept = egodrive_ppo::bench::exploration_kept(&cfg, a.steps)?;
-    println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "preset": a.preset, "kept": kept }))?);
+    let frame = cfg.sim.trajectory.lateral_frame.name();
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::json!({ "preset": a.preset, "lateral_frame": frame, "kept": kept }))?
+    );
     Ok(ExitCode::SUCCESS)
 }
 
