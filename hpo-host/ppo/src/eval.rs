@@ -196,7 +196,7 @@ mod tests {
         let meta = PolicyMetadata { settings: Some(settings), ..PolicyMetadata::default() };
         let weights = model.to_weight_file(&trained.network, &meta).unwrap();
         let mut cfg = TrainConfig::preset(Preset::QuickPpo);
-        assert_eq!(cfg.sim.trajectory.lateral_frame, LateralFrame::LANE);
+        assert_eq!(cfg.sim.trajectory.lateral_frame, LateralFrame::LANE_TARGETS);
         let differed = adopt_recorded_settings(&mut cfg, &weights).unwrap();
         assert_eq!(differed, Some(vec!["trajectory", "limits"]));
         assert_eq!(cfg.runtime_settings(), settings);

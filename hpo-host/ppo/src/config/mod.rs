@@ -238,8 +238,8 @@ pub enum Preset {
     /// scripted expert, then PPO held near the fit.
     Quick,
     /// PPO alone from the documented random initialisation: the quick network with the four
-    /// ego inputs, one plan of lane-relative knots, up to 450 updates, about 17 minutes on 2
-    /// cores.
+    /// ego inputs, one plan of lane-relative knots read as targets, 150 updates, about 12
+    /// minutes on 2 cores.
     QuickPpo,
     /// One trial of the quick study: the quick network and simulator, 15 updates of 3,072
     /// steps (27–39 s on 2 cores), so the 10-trial quick study, two at a time, takes 2 min
@@ -310,14 +310,22 @@ impl TrainConfig {
                     batch_size: 256,
                     buffer_size: 4096,
                     time_horizon: 64,
-                    max_updates: 450,
+                    max_updates: 150,
                     patience: 150,
                     beta: 1e-3,
+                    // One ratio from the summed log-probabilities: the knots' draws are
+                    // correlated, and per-dimension ratios treat them as independent
+                    // (docs/ppo-alone.md).
+                    ratio: crate::loss::RatioMode::Joint,
                     noise_correlation: 0.9,
-                    // Exploration the cage keeps (`bench exploration`): lateral noise growing
-                    // along the horizon and smooth across knots, quieter speeds.
+                    // Exploration as held plans: the same σ on every knot (0.37, 1.7 m of
+                    // lateral target), smooth across knots and correlated in time, quieter
+                    // speeds. The outputs are targets the runtime approaches within the limits
+                    // (the lane-targets frame), so the cage keeps every sampled plan
+                    // (`bench exploration`: 1.00).
                     knot_noise_length: 6.0,
-                    lateral_noise_growth: 3.0,
+                    lateral_noise_growth: 0.0,
+                    initial_log_std: Some(-1.0),
                     initial_speed_log_std: Some(-3.0),
                     // The simulator's reward charges what the cage changed (its intervention
                     // term), the corridor rule included.
@@ -333,7 +341,14 @@ impl TrainConfig {
                     ego_inputs: 4,
                     ..NetworkShape::PAPER
                 },
-                sim: training_sim(SimConfig { max_episode_steps: 600, ..SimConfig::default() }),
+                sim: training_sim(SimConfig {
+                    max_episode_steps: 600,
+                    trajectory: egodrive_shared::TrajectoryConfig {
+                        lateral_frame: egodrive_shared::LateralFrame::LANE_TARGETS,
+                        ..Default::default()
+                    },
+                    ..SimConfig::default()
+                }),
                 limits: training_limits(&SimConfig::default()),
                 init_policy: None,
                 imitation: None,
@@ -361,6 +376,7 @@ impl TrainConfig {
                     critic_warmup_updates: 10,
                     anchor_weight: 10.0,
                     max_updates: 30,
+                    ratio: PpoConfig::default().ratio,
                     knot_noise_length: 0.0,
                     lateral_noise_growth: 0.0,
                     initial_speed_log_std: None,
@@ -633,7 +649,7 @@ mod tests {
         for (p, ego) in [(Preset::QuickPpo, 4), (Preset::QuickTrial, 4), (Preset::Paper, 0)] {
             let c = TrainConfig::preset(p);
             assert_eq!((c.dagger, c.network.plans, c.network.ego_inputs), (None, 1, ego), "{p:?}");
-            assert_eq!(c.sim.trajectory.lateral_frame, egodrive_shared::LateralFrame::LANE, "{p:?}");
+            assert!(c.sim.trajectory.lateral_frame.is_lane_relative(), "{p:?}");
         }
     }
 
