@@ -334,6 +334,8 @@ pub struct Optimizer {
     points: Vec<Vec<f64>>,
     values: Vec<f64>,
     failed: Vec<Vec<f64>>,
+    /// Stand-in observations the GP sees after the told ones (pruned trials, issue #51).
+    provisional: Vec<(Vec<f64>, f64)>,
     last_hyper: Option<GpHyperparameters>,
     last_hyper_rank: Option<GpHyperparameters>,
 }
@@ -348,6 +350,7 @@ impl Optimizer {
             points: Vec::new(),
             values: Vec::new(),
             failed: Vec::new(),
+            provisional: Vec::new(),
             last_hyper: None,
             last_hyper_rank: None,
         }
@@ -387,6 +390,33 @@ impl Optimizer {
         Ok(())
     }
 
+    /// Replaces the provisional observations: (unit point, value in the study's direction)
+    /// pairs the GP fits after the told ones, for trials whose value is an estimate (a pruned
+    /// trial's extrapolated final value, [`crate::pruner`]). They are not results: [`best`](Self::best)
+    /// and [`observations`](Self::observations) ignore them, and each call replaces the last set.
+    pub fn set_provisional(&mut self, observations: Vec<(Vec<f64>, f64)>) -> Result<(), TellError> {
+        for (u, _) in &observations {
+            self.check_point(u)?;
+        }
+        self.provisional = observations
+            .into_iter()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(u, v)| (u, self.direction.to_internal(v)))
+            .collect();
+        Ok(())
+    }
+
+    /// The GP's data: told points and values, then the provisional ones.
+    fn gp_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let mut points = self.points.clone();
+        let mut values = self.values.clone();
+        for (u, v) in &self.provisional {
+            points.push(u.clone());
+            values.push(*v);
+        }
+        (points, values)
+    }
+
     /// Successful observations so far.
     pub fn observations(&self) -> usize {
         self.values.len()
@@ -405,19 +435,20 @@ impl Optimizer {
     }
 
     fn fit_with(&mut self, seed: u64, transform: OutputTransform) -> Result<(GaussianProcess, FitSummary), AskError> {
-        if self.values.len() < 2 {
-            return Err(AskError::NotEnoughData { have: self.values.len() });
+        let (points, values) = self.gp_data();
+        if values.len() < 2 {
+            return Err(AskError::NotEnoughData { have: values.len() });
         }
         let start = Instant::now();
         let cfg = self.config.gp.with_seed(seed);
-        let y = transform_outputs(&self.values, transform);
+        let y = transform_outputs(&values, transform);
         let warm = if transform == OutputTransform::RankGauss {
             self.last_hyper_rank.as_ref()
         } else {
             self.last_hyper.as_ref()
         };
-        let gp = GaussianProcess::fit(&self.points, &y, &cfg, warm)
-            .map_err(|source| AskError::Fit { points: self.values.len(), source })?;
+        let gp = GaussianProcess::fit(&points, &y, &cfg, warm)
+            .map_err(|source| AskError::Fit { points: values.len(), source })?;
         if transform == OutputTransform::RankGauss {
             self.last_hyper_rank = Some(gp.hyperparameters().clone());
         } else {
@@ -442,7 +473,8 @@ impl Optimizer {
         // The portfolio's exploiting GP models the power-transformed values (see `Portfolio`).
         let exploit_t = if transform == OutputTransform::Portfolio { OutputTransform::Power } else { transform };
         let (gp, mut fit) = self.fit_with(seed, exploit_t)?;
-        let observed: Vec<Vec<f64>> = self.points.iter().chain(&self.failed).cloned().collect();
+        let (value_points, _) = self.gp_data();
+        let observed: Vec<Vec<f64>> = value_points.iter().chain(&self.failed).cloned().collect();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
         let (q_main, q_rank) = match transform {
             OutputTransform::Portfolio if q == 1 => {
@@ -486,7 +518,7 @@ impl Optimizer {
                 space: &self.space,
                 observed: &observed,
                 values: &y,
-                value_points: &self.points,
+                value_points: &value_points,
                 pending: &pending_all,
                 sd_scale,
                 central_points,

@@ -36,6 +36,8 @@
 //! - [`proposal`] — acquisition maximisation and [`BatchStrategy`](proposal::BatchStrategy).
 //! - [`engine`] — the ask/tell [`Optimizer`](engine::Optimizer).
 //! - [`objective`] — objectives and the child-process protocol.
+//! - [`pruner`] — [`Pruner`](pruner::Pruner): median and ASHA pruners on intermediate results,
+//!   and how the GP reads pruned trials.
 //! - [`synthetic`] — Branin, Hartmann-6, noisy variants.
 //! - [`storage`] — [`StudyStore`](storage::StudyStore), [`SqliteStore`](storage::SqliteStore),
 //!   [`PostgresStore`](storage::postgres::PostgresStore), migrations, CSV export.
@@ -59,6 +61,7 @@ pub mod linalg;
 pub mod objective;
 pub mod optim;
 pub mod proposal;
+pub mod pruner;
 pub mod report;
 pub mod space;
 pub mod storage;

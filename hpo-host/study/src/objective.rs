@@ -7,6 +7,16 @@
 //! - **output**: the last non-empty line of stdout is either a number (the objective value) or
 //!   a JSON object `{"value": 1.5, "curve": [0.1, 0.7, 1.5]}` whose optional `curve` is the
 //!   learning curve (one value per update) stored with the trial;
+//! - **intermediate results** (optional, issue #51): while it runs, a line
+//!   `{"step": 20, "value": 0.7}` on stdout reports the objective as it stands after `step`
+//!   units of resource (PPO updates; any increasing count): the value the trial would report if
+//!   it stopped now (the PPO trainer prints its best objective so far after every update). The
+//!   study stores each line as it arrives ([`Intermediate`]), so a killed study keeps them, and
+//!   a pruner (`[pruner]`, see [`crate::pruner`]) may stop the trial on them. Exactly the two
+//!   keys: an integer `step` and a finite number `value`; such lines are never taken for the
+//!   final result. Flush stdout after each line, or the study sees them late. A trial the study
+//!   stops gets SIGTERM (to its process group), and SIGKILL if it is still there after a grace
+//!   period ([`RunningTrial::stop`]);
 //! - **failure**: a non-zero exit, a missing or non-finite value, or running past the timeout
 //!   (the child is then killed) marks the trial failed; the study goes on.
 //!
@@ -22,7 +32,7 @@
 use crate::synthetic::{SyntheticFunction, SyntheticObjective};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
+use std::io::{BufRead, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -300,9 +310,32 @@ pub enum RunError {
     },
 }
 
-/// Parses the protocol's output: the last non-empty line of `stdout`.
+/// One intermediate result of a running trial: the objective as it stands after `step` units of
+/// resource (the protocol line `{"step": 20, "value": 0.7}`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Intermediate {
+    /// Resource spent so far (PPO updates), counted from 1.
+    pub step: u64,
+    /// The objective if the trial stopped now (study direction).
+    pub value: f64,
+}
+
+/// Parses one stdout line as an intermediate result; `None` for any other line (a non-finite
+/// value is not an intermediate result either).
+pub fn parse_intermediate(line: &str) -> Option<Intermediate> {
+    let line = line.trim();
+    if !line.starts_with('{') || !line.contains("\"step\"") {
+        return None;
+    }
+    serde_json::from_str::<Intermediate>(line).ok().filter(|r| r.value.is_finite())
+}
+
+/// Parses the protocol's output: the last non-empty line of `stdout` that is not an
+/// intermediate result.
 pub fn parse_output(stdout: &str) -> Result<TrialOutput, RunError> {
-    let last = stdout.lines().rev().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    let last =
+        stdout.lines().rev().map(str::trim).find(|l| !l.is_empty() && parse_intermediate(l).is_none()).unwrap_or("");
     let parsed = if let Ok(v) = last.parse::<f64>() {
         Some(TrialOutput { value: v, curve: Vec::new(), max_updates: None })
     } else {
@@ -349,11 +382,37 @@ fn die_with_parent(cmd: &mut Command) {
 #[cfg(not(target_os = "linux"))]
 fn die_with_parent(_cmd: &mut Command) {}
 
+/// On Linux, the child leads a process group of its own, so stopping a trial reaches the
+/// processes it started too (a shell's children): no orphan outlives a pruned trial.
+#[cfg(target_os = "linux")]
+fn own_process_group(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0);
+}
+
+#[cfg(not(target_os = "linux"))]
+fn own_process_group(_cmd: &mut Command) {}
+
+/// Sends `signal` to the process group `pid` leads (Linux; elsewhere nothing).
+#[cfg(target_os = "linux")]
+fn signal_group(pid: u32, signal: libc::c_int) {
+    // SAFETY: kill(2) with a negative pid signals that process group; it touches no memory.
+    // The group is the child's own (`own_process_group`) and the child is not yet reaped, so
+    // the id cannot have been reused.
+    unsafe {
+        libc::kill(-(pid as libc::pid_t), signal);
+    }
+}
+
+/// The grace period [`RunningTrial::stop`] gives a trial between SIGTERM and SIGKILL.
+pub const STOP_GRACE: Duration = Duration::from_secs(5);
+
 /// A started trial process.
 pub struct RunningTrial {
     child: std::process::Child,
     stdout: std::thread::JoinHandle<std::io::Result<String>>,
     stderr: std::thread::JoinHandle<std::io::Result<String>>,
+    reports: std::sync::mpsc::Receiver<Intermediate>,
     started: Instant,
     timeout: Option<Duration>,
 }
@@ -369,6 +428,7 @@ impl CommandObjective {
         }
         cmd.envs(&self.env);
         die_with_parent(&mut cmd);
+        own_process_group(&mut cmd);
         let mut child = cmd.spawn().map_err(|source| RunError::Spawn { program: self.program.clone(), source })?;
         let json = serde_json::to_vec(input).map_err(|e| RunError::Io { source: e.into() })?;
         if let Some(mut stdin) = child.stdin.take() {
@@ -383,15 +443,30 @@ impl CommandObjective {
             child.stdout.take().ok_or_else(|| RunError::Io { source: std::io::ErrorKind::BrokenPipe.into() })?;
         let mut err =
             child.stderr.take().ok_or_else(|| RunError::Io { source: std::io::ErrorKind::BrokenPipe.into() })?;
+        let (tx, reports) = std::sync::mpsc::channel();
+        // Lines are read as they come, so intermediate results reach the study while it runs.
         let stdout = std::thread::spawn(move || {
-            let mut s = String::new();
-            out.read_to_string(&mut s).map(|_| s)
+            let mut reader = std::io::BufReader::new(&mut out);
+            let mut all = Vec::new();
+            let mut line = Vec::new();
+            loop {
+                line.clear();
+                if reader.read_until(b'\n', &mut line)? == 0 {
+                    break;
+                }
+                if let Some(r) = std::str::from_utf8(&line).ok().and_then(parse_intermediate) {
+                    // The receiver is gone only once the trial was dropped.
+                    let _ = tx.send(r);
+                }
+                all.extend_from_slice(&line);
+            }
+            String::from_utf8(all).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
         });
         let stderr = std::thread::spawn(move || {
             let mut s = String::new();
             err.read_to_string(&mut s).map(|_| s)
         });
-        Ok(RunningTrial { child, stdout, stderr, started: Instant::now(), timeout: self.timeout })
+        Ok(RunningTrial { child, stdout, stderr, reports, started: Instant::now(), timeout: self.timeout })
     }
 
     /// Runs one trial to completion (blocking).
@@ -425,9 +500,8 @@ impl RunningTrial {
                 if let Some(limit) = self.timeout
                     && self.started.elapsed() > limit
                 {
-                    // Kill failures mean it already exited; the wait below reaps it either way.
-                    let _ = self.child.kill();
-                    let _ = self.child.wait();
+                    // Kill failures mean it already exited; the wait reaps it either way.
+                    self.kill();
                     return Some(Err(RunError::Timeout { seconds: limit.as_secs_f64() }));
                 }
                 return None;
@@ -451,10 +525,45 @@ impl RunningTrial {
         parse_output(&stdout)
     }
 
-    /// Kills the child (used when a study stops early).
+    /// The intermediate results the child printed since the last call, in the order printed.
+    /// After [`poll`](Self::poll) returned a result, one more call returns the last of them.
+    pub fn take_intermediate(&mut self) -> Vec<Intermediate> {
+        self.reports.try_iter().collect()
+    }
+
+    /// Kills the child (used when a study stops early) and, on Linux, its process group.
     pub fn kill(&mut self) {
+        #[cfg(target_os = "linux")]
+        if matches!(self.child.try_wait(), Ok(None)) {
+            signal_group(self.child.id(), libc::SIGKILL);
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+
+    /// Stops the child cleanly (a pruned trial): SIGTERM to its process group, SIGKILL after
+    /// `grace` if it is still running, then reaps it, so no process of the trial is left. Its
+    /// output is dropped; the caller has already taken its intermediate results.
+    pub fn stop(&mut self, grace: Duration) {
+        #[cfg(target_os = "linux")]
+        {
+            if !matches!(self.child.try_wait(), Ok(None)) {
+                return;
+            }
+            signal_group(self.child.id(), libc::SIGTERM);
+            let deadline = Instant::now() + grace;
+            while Instant::now() < deadline {
+                if !matches!(self.child.try_wait(), Ok(None)) {
+                    // The leader is gone; anything else left in its group goes too.
+                    signal_group(self.child.id(), libc::SIGKILL);
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        #[cfg(not(target_os = "linux"))]
+        let _ = grace;
+        self.kill();
     }
 }
 
@@ -506,5 +615,58 @@ mod tests {
             ObjectiveSpec::PpoTrainer { preset: None, config: None, timeout_s: None }.check(),
             Err(ObjectiveError::PpoTrainerSource)
         );
+    }
+
+    #[test]
+    fn intermediate_lines_are_recognised_and_never_taken_for_the_result() {
+        assert_eq!(parse_intermediate(r#"{"step": 3, "value": 0.5}"#), Some(Intermediate { step: 3, value: 0.5 }));
+        assert_eq!(parse_intermediate(r#"{"value": 0.5}"#), None);
+        assert_eq!(parse_intermediate(r#"{"step": 1, "value": 0.5, "curve": []}"#), None);
+        assert_eq!(parse_intermediate(r#"{"step": -1, "value": 0.5}"#), None);
+        assert_eq!(parse_intermediate("0.5"), None);
+        let out = parse_output("{\"step\": 1, \"value\": 0.5}\n2.5\n{\"step\": 2, \"value\": 0.7}\n").expect("value");
+        assert_eq!(out.value, 2.5);
+        assert!(matches!(parse_output("{\"step\": 1, \"value\": 0.5}\n"), Err(RunError::NoValue { .. })));
+    }
+
+    /// Whether process `pid` is gone (or a zombie waiting for init to reap it).
+    #[cfg(target_os = "linux")]
+    fn gone(pid: u32) -> bool {
+        match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+            Err(_) => true,
+            Ok(stat) => stat.rsplit(')').next().is_some_and(|rest| rest.trim_start().starts_with('Z')),
+        }
+    }
+
+    /// A trial's intermediate results arrive while it runs; stopping it ends the child and the
+    /// process it started (its process group), leaving no orphan.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_stopped_trial_leaves_no_process_behind() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let pidfile = dir.path().join("sleeper.pid");
+        let c = sh(&format!(
+            "echo '{{\"step\": 1, \"value\": 0.25}}'; sleep 60 & echo $! > '{}'; echo '{{\"step\": 2, \"value\": 0.5}}'; wait",
+            pidfile.display()
+        ));
+        let mut t = c.start(&input()).expect("starts");
+        let watchdog = Instant::now();
+        let mut got = Vec::new();
+        while got.len() < 2 {
+            assert!(watchdog.elapsed() < Duration::from_secs(20), "no intermediate results: {got:?}");
+            assert!(t.poll().is_none(), "the trial ended on its own");
+            got.extend(t.take_intermediate());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(got, vec![Intermediate { step: 1, value: 0.25 }, Intermediate { step: 2, value: 0.5 }]);
+        let sleeper: u32 = std::fs::read_to_string(&pidfile).expect("pid file").trim().parse().expect("a pid");
+        let child = t.pid();
+        assert!(!gone(sleeper), "the grandchild should be running before the stop");
+        t.stop(Duration::from_secs(5));
+        assert!(gone(child), "the trial process survived");
+        while !gone(sleeper) {
+            assert!(watchdog.elapsed() < Duration::from_secs(30), "the trial's own child {sleeper} is an orphan");
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 }

@@ -25,13 +25,13 @@
 //! trials come back after the lease.
 
 use crate::engine::{Direction, Optimizer};
-use crate::objective::{CommandObjective, RunningTrial};
+use crate::objective::{CommandObjective, RunningTrial, STOP_GRACE};
 use crate::storage::{
     FitRecord, Phase, StoreError, StudyStore, TrialOutcome, TrialRecord, TrialState, WorkerInfo, unix_now,
 };
 use crate::study::{
     STREAM_ASK, Schedule, StudyError, StudyPlan, StudyProgress, StudySpec, StudySpecError, create_or_check,
-    derive_seed, ego_trials, trial_input,
+    derive_seed, ego_trials, load_prune_state, set_provisional, trial_input,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -135,6 +135,10 @@ pub struct WorkerSummary {
     pub failed: usize,
     /// Results it discarded because its lease had been lost.
     pub lost: usize,
+    /// Its trials the coordinator pruned (their children stopped).
+    pub pruned: usize,
+    /// Rung decisions it took as coordinator (promotions and prunes).
+    pub rung_decisions: usize,
     /// Whether it coordinated at some point.
     pub coordinated: bool,
     /// EGO trials it proposed as coordinator.
@@ -202,6 +206,9 @@ impl Coordinator {
             return Ok(0);
         }
         self.tell_finished(trials)?;
+        if plan.pruner.is_active() {
+            set_provisional(&mut self.optimizer, plan, trials, &load_prune_state(store)?)?;
+        }
         let pending: Vec<Vec<f64>> = running.iter().map(|t| t.unit.clone()).collect();
         let batch = store.fits()?.last().map(|f| f.ask_batch + 1).unwrap_or(1);
         let proposal =
@@ -259,6 +266,7 @@ pub fn progress_of(trials: &[TrialRecord], total: usize, direction: Direction) -
     StudyProgress {
         finished: trials.iter().filter(|t| t.state.is_finished()).count(),
         failed: trials.iter().filter(|t| t.state == TrialState::Failed).count(),
+        pruned: trials.iter().filter(|t| t.state == TrialState::Pruned).count(),
         running: trials.iter().filter(|t| t.state == TrialState::Running).count(),
         total,
         best,
@@ -426,14 +434,57 @@ fn worker_loop<S: StudyStore>(
                 log::warn!("{me}: trial {n}: lease expired at the attempt cap, failed");
             }
             summary.reclaimed += r.requeued.len() + r.failed.len();
-            let trials = store.trials()?;
+            let mut trials = store.trials()?;
+            // Rung decisions on every running trial, whichever worker runs it: one coordinator at
+            // a time, each (trial, rung) once (the store refuses a second decision).
+            if plan.pruner.is_active() {
+                let prune = load_prune_state(store)?;
+                let decisions = plan.pruner.decide(&trials, &prune, plan.direction, unix_now());
+                for d in &decisions {
+                    if store.record_rung(d)? {
+                        summary.rung_decisions += 1;
+                        if !d.promoted {
+                            log::info!("{me}: trial {} pruned at step {} (value {})", d.trial, d.step, d.value);
+                        }
+                    }
+                }
+                if decisions.iter().any(|d| !d.promoted) {
+                    trials = store.trials()?;
+                    changed = true;
+                }
+            }
             let k = c.propose(store, plan, &trials, settings)?;
             summary.proposed += k;
             changed |= k > 0 || !r.requeued.is_empty() || !r.failed.is_empty();
         }
 
-        // 2. Collect finished children; drop those whose lease was lost.
-        let lost: BTreeSet<u64> = std::mem::take(&mut *lock(&leases.lost));
+        // 2. Store intermediate results (fenced), stop pruned children, collect finished ones;
+        // drop those whose lease was lost.
+        for (&number, r) in running.iter_mut() {
+            let reports = r.take_intermediate();
+            if !reports.is_empty() {
+                store.report_intermediate(number, Some(me), &reports)?;
+            }
+        }
+        let mut lost: BTreeSet<u64> = std::mem::take(&mut *lock(&leases.lost));
+        if plan.pruner.is_active() && !running.is_empty() {
+            let pruned: Vec<u64> = store
+                .trials()?
+                .iter()
+                .filter(|t| t.state == TrialState::Pruned && running.contains_key(&t.number))
+                .map(|t| t.number)
+                .collect();
+            for n in pruned {
+                if let Some(mut r) = running.remove(&n) {
+                    r.stop(STOP_GRACE);
+                }
+                lock(&leases.running).remove(&n);
+                lost.remove(&n);
+                log::info!("{me}: trial {n}: pruned by the coordinator, child stopped");
+                summary.pruned += 1;
+                changed = true;
+            }
+        }
         for n in &lost {
             let Some(mut r) = running.remove(n) else { continue };
             r.kill();
@@ -444,7 +495,12 @@ fn worker_loop<S: StudyStore>(
         let done: Vec<(u64, Result<_, _>)> =
             running.iter_mut().filter_map(|(&n, r)| r.poll().map(|res| (n, res))).collect();
         for (number, result) in done {
-            running.remove(&number);
+            if let Some(mut r) = running.remove(&number) {
+                let reports = r.take_intermediate();
+                if !reports.is_empty() {
+                    store.report_intermediate(number, Some(me), &reports)?;
+                }
+            }
             let outcome = match result {
                 Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve, max_updates: out.max_updates },
                 Err(e) => TrialOutcome::Failed { error: e.to_string() },

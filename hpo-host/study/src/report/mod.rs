@@ -86,6 +86,30 @@ pub struct StateCounts {
     pub complete: usize,
     /// Failed.
     pub failed: usize,
+    /// Pruned (stopped by the study's pruner).
+    pub pruned: usize,
+}
+
+/// Compute spent by the trials of one phase in one end state (issue #51: what pruning saved).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ComputeRow {
+    /// The phase; `None` for all trials.
+    pub phase: Option<Phase>,
+    /// `complete`, `pruned`, `failed`, or `all`.
+    pub state: &'static str,
+    /// Trials.
+    pub trials: usize,
+    /// Resource spent: the step a pruned trial reached, the last intermediate step (or the curve
+    /// length) of the others.
+    pub updates: u64,
+    /// Their trial time, seconds.
+    pub trial_s: f64,
+}
+
+/// The resource a finished trial spent: the step a pruned trial reached; otherwise its last
+/// intermediate step, else its learning curve's length.
+pub fn updates_spent(t: &TrialRecord) -> u64 {
+    t.pruned_step.unwrap_or(t.curve.len() as u64)
 }
 
 /// One parameter of the best trial, placed in its range.
@@ -194,6 +218,8 @@ pub struct TimeAnalysis {
     pub asks: usize,
     /// Share stopped early.
     pub stopped_early: StoppedEarly,
+    /// Compute per phase and end state (every finished trial).
+    pub compute: Vec<ComputeRow>,
 }
 
 /// The SVG plots, each a complete `<svg>` element.
@@ -239,6 +265,8 @@ pub struct Report {
     pub names: Vec<String>,
     /// Complete trials in number order with the best so far.
     pub history: Vec<HistoryPoint>,
+    /// Pruned trials at the value they reached (`best_so_far` is the complete trials' best).
+    pub pruned_history: Vec<HistoryPoint>,
     /// The best trial.
     pub best: Option<BestTrial>,
     /// The top-k complete trials, best first (trial numbers).
@@ -390,6 +418,7 @@ impl Report {
                 TrialState::Running => counts.running += 1,
                 TrialState::Complete => counts.complete += 1,
                 TrialState::Failed => counts.failed += 1,
+                TrialState::Pruned => counts.pruned += 1,
             }
         }
         let done: Vec<&TrialRecord> = trials.iter().filter(|t| complete_value(t).is_some()).collect();
@@ -405,6 +434,14 @@ impl Report {
             let best_so_far = best.map_or(v, |b| b.0);
             history.push(HistoryPoint { number: t.number, phase: t.phase, value: v, best_so_far });
         }
+        let pruned_history: Vec<HistoryPoint> = trials
+            .iter()
+            .filter(|t| t.state == TrialState::Pruned)
+            .filter_map(|t| {
+                let value = t.value.filter(|v| v.is_finite())?;
+                Some(HistoryPoint { number: t.number, phase: t.phase, value, best_so_far: value })
+            })
+            .collect();
         let best = best.map(|(value, t)| BestTrial {
             number: t.number,
             phase: t.phase,
@@ -432,6 +469,12 @@ impl Report {
 
         let convergence: Vec<(Phase, Vec<ConvergencePoint>)> =
             [Phase::Initial, Phase::Ego].into_iter().map(|p| (p, convergence(&trials, p))).collect();
+        // Pruned trials' curves, each cut where it stopped (drawn grey; not in the means).
+        let pruned_curves: Vec<Vec<f64>> = trials
+            .iter()
+            .filter(|t| t.state == TrialState::Pruned && !t.curve.is_empty())
+            .map(|t| t.curve.clone())
+            .collect();
 
         // GP refits and the stored fits.
         let gp_seed = derive_seed(header.seed, STREAM_REPORT, 0);
@@ -472,11 +515,37 @@ impl Report {
             trials.iter().filter_map(|t| Some((t.ask_batch?, t.propose_seconds.unwrap_or(0.0)))).collect();
         batches.dedup_by_key(|b| b.0);
         let stopped_early = stopped_early(&done);
+        let mut compute = Vec::new();
+        for phase in [Some(Phase::Initial), Some(Phase::Ego), None] {
+            for (state, which) in [
+                ("complete", Some(TrialState::Complete)),
+                ("pruned", Some(TrialState::Pruned)),
+                ("failed", Some(TrialState::Failed)),
+                ("all", None),
+            ] {
+                let these: Vec<&TrialRecord> = trials
+                    .iter()
+                    .filter(|t| t.state.is_finished() && phase.is_none_or(|p| t.phase == p))
+                    .filter(|t| which.is_none_or(|w| t.state == w))
+                    .collect();
+                if these.is_empty() && which.is_some() {
+                    continue;
+                }
+                compute.push(ComputeRow {
+                    phase,
+                    state,
+                    trials: these.len(),
+                    updates: these.iter().map(|t| updates_spent(t)).sum(),
+                    trial_s: these.iter().filter_map(|t| duration(t)).sum(),
+                });
+            }
+        }
         let time = TimeAnalysis {
             phases: vec![initial_t, ego_t, all_t],
             propose_s: batches.iter().map(|b| b.1).sum(),
             asks: batches.len(),
             stopped_early,
+            compute,
         };
 
         // Plots.
@@ -501,8 +570,8 @@ impl Report {
             Err(e) => plots::note_svg("ablation", "Leave-one-out ablation", e)?,
         };
         let plots = Plots {
-            history: plots::history_svg(&history, objective)?,
-            convergence: plots::convergence_svg(&convergence)?,
+            history: plots::history_svg(&history, &pruned_history, objective)?,
+            convergence: plots::convergence_svg(&convergence, &pruned_curves)?,
             percent_ss,
             ablation: ablation_plot,
             durations: plots::durations_svg(&bars)?,
@@ -514,6 +583,7 @@ impl Report {
             counts,
             names,
             history,
+            pruned_history,
             best,
             top,
             convergence,

@@ -93,15 +93,21 @@ pub struct HistoryPoint {
     pub best_so_far: f64,
 }
 
-/// Each trial's objective (by phase) and the best so far, against the trial number.
-pub fn history_svg(points: &[HistoryPoint], objective: &str) -> Result<String, PlotError> {
+/// The colour of pruned trials (greyed).
+pub const PRUNED: RGBColor = RGBColor(150, 150, 150);
+
+/// Each trial's objective (by phase) and the best so far, against the trial number; pruned
+/// trials (`pruned`, at the value they reached) as grey rings.
+pub fn history_svg(points: &[HistoryPoint], pruned: &[HistoryPoint], objective: &str) -> Result<String, PlotError> {
     draw("history", (900, 460), |root| {
-        if points.is_empty() {
+        if points.is_empty() && pruned.is_empty() {
             return empty_note(root, "Optimisation history", "no finished trials yet");
         }
-        let x_max = points.iter().map(|p| p.number).max().unwrap_or(1) as f64 + 0.5;
-        let (lo, hi) =
-            points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.value), h.max(p.value)));
+        let x_max = points.iter().chain(pruned).map(|p| p.number).max().unwrap_or(1) as f64 + 0.5;
+        let (lo, hi) = points
+            .iter()
+            .chain(pruned)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.value), h.max(p.value)));
         let (lo, hi) = padded(lo, hi);
         let mut chart = ChartBuilder::on(root)
             .caption("Optimisation history", ("sans-serif", 20))
@@ -110,6 +116,12 @@ pub fn history_svg(points: &[HistoryPoint], objective: &str) -> Result<String, P
             .y_label_area_size(70)
             .build_cartesian_2d(0.5..x_max, lo..hi)?;
         chart.configure_mesh().x_desc("trial").y_desc(objective).draw()?;
+        if !pruned.is_empty() {
+            chart
+                .draw_series(pruned.iter().map(|p| Circle::new((p.number as f64, p.value), 4, PRUNED.stroke_width(1))))?
+                .label("pruned (value reached)")
+                .legend(|(x, y)| Circle::new((x + 10, y), 4, PRUNED.stroke_width(1)));
+        }
         for phase in [Phase::Initial, Phase::Ego] {
             let c = phase_colour(phase);
             let pts: Vec<&HistoryPoint> = points.iter().filter(|p| p.phase == phase).collect();
@@ -150,8 +162,9 @@ pub struct ConvergencePoint {
     pub std: f64,
 }
 
-/// Mean ± std of the learning curves per update, one band and line per phase.
-pub fn convergence_svg(series: &[(Phase, Vec<ConvergencePoint>)]) -> Result<String, PlotError> {
+/// Mean ± std of the learning curves per update, one band and line per phase; each pruned
+/// trial's curve (`pruned`) as a thin grey line cut where it stopped.
+pub fn convergence_svg(series: &[(Phase, Vec<ConvergencePoint>)], pruned: &[Vec<f64>]) -> Result<String, PlotError> {
     draw("convergence", (900, 460), |root| {
         let all: Vec<&ConvergencePoint> = series.iter().flat_map(|(_, s)| s.iter()).collect();
         if all.is_empty() {
@@ -161,6 +174,8 @@ pub fn convergence_svg(series: &[(Phase, Vec<ConvergencePoint>)]) -> Result<Stri
         let (lo, hi) = all
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.mean - p.std), h.max(p.mean + p.std)));
+        let (lo, hi) =
+            pruned.iter().flatten().filter(|v| v.is_finite()).fold((lo, hi), |(l, h), &v| (l.min(v), h.max(v)));
         let (lo, hi) = padded(lo, hi);
         let single = x_max <= 1.0;
         let (x0, x1) = if single { (0.5, 1.5) } else { (1.0, x_max) };
@@ -171,6 +186,14 @@ pub fn convergence_svg(series: &[(Phase, Vec<ConvergencePoint>)]) -> Result<Stri
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, lo..hi)?;
         chart.configure_mesh().x_desc("update").y_desc("mean episode return").draw()?;
+        for (k, c) in pruned.iter().enumerate() {
+            let line = c.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(u, &v)| ((u + 1) as f64, v));
+            let s = chart.draw_series(LineSeries::new(line, PRUNED.mix(0.7).stroke_width(1)))?;
+            if k == 0 {
+                s.label(format!("pruned, cut where stopped (n = {})", pruned.len()))
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PRUNED.stroke_width(1)));
+            }
+        }
         for (k, (phase, pts)) in series.iter().enumerate() {
             if pts.is_empty() {
                 continue;
@@ -343,10 +366,12 @@ mod tests {
         let c = vec![(Phase::Initial, vec![ConvergencePoint { update: 1, trials: 1, mean: 1.0, std: 0.0 }])];
         let names = vec!["a".to_string(), "b".to_string()];
         for svg in [
-            history_svg(&h, "value").expect("draws"),
-            history_svg(&[], "value").expect("draws"),
-            convergence_svg(&c).expect("draws"),
-            convergence_svg(&[]).expect("draws"),
+            history_svg(&h, &[], "value").expect("draws"),
+            history_svg(&h[..1], &h[1..], "value").expect("draws"),
+            history_svg(&[], &[], "value").expect("draws"),
+            convergence_svg(&c, &[]).expect("draws"),
+            convergence_svg(&c, &[vec![0.5, 0.7]]).expect("draws"),
+            convergence_svg(&[], &[]).expect("draws"),
             percent_ss_svg(&names, &[60.0, 30.0], 10.0).expect("draws"),
             ablation_svg(&names, &[0.5, 0.1], &[Some(0.4), None]).expect("draws"),
             ablation_svg(&names, &[0.5, 0.1], &[None, None]).expect("draws"),

@@ -139,6 +139,7 @@ fn state(s: TrialState) -> &'static str {
         TrialState::Running => "running",
         TrialState::Complete => "complete",
         TrialState::Failed => "failed",
+        TrialState::Pruned => "pruned",
     }
 }
 
@@ -226,6 +227,9 @@ fn sections(r: &Report) -> Vec<Section> {
     ] {
         t.row(vec![k.into(), v.into()]);
     }
+    if r.counts.pruned > 0 {
+        t.row(vec!["pruned".into(), r.counts.pruned.to_string().into()]);
+    }
     s.table(&t);
     if r.counts.running + r.counts.queued > 0 {
         s.para("The study is still running: running and queued trials are listed, but only complete trials enter the fits and tables below.");
@@ -236,6 +240,9 @@ fn sections(r: &Report) -> Vec<Section> {
     let mut s = Section::new("history", "Optimisation history");
     s.para("Each complete trial's objective against its number, initial-design trials in blue and EGO trials in orange; the black step line is the best value so far.");
     let (title, svg) = svg_of(r, "history");
+    if r.counts.pruned > 0 {
+        s.para("Grey rings: pruned trials, at the value they had reached when the pruner stopped them (not a finished run's; not in the best so far).");
+    }
     s.plot("history", title, svg);
     out.push(s);
 
@@ -243,6 +250,9 @@ fn sections(r: &Report) -> Vec<Section> {
     let mut s = Section::new("convergence", "Reward convergence");
     s.para("Mean ± one standard deviation of the learning curves (mean episode return per update) across the complete trials of each phase; n is the number of trials at the first update.");
     let (title, svg) = svg_of(r, "convergence");
+    if r.counts.pruned > 0 {
+        s.para("Thin grey lines: the intermediate values of pruned trials, each cut at the step where it was stopped; the means and bands are over complete trials.");
+    }
     s.plot("convergence", title, svg);
     out.push(s);
 
@@ -346,6 +356,12 @@ fn sections(r: &Report) -> Vec<Section> {
         }
         Err(e) => s.para(&format!("No ANOVA yet: {e}.")),
     }
+    if r.counts.pruned > 0 {
+        s.para(&format!(
+            "The ANOVA and the ablation use complete trials only: the {} pruned trials stopped before their end, so their values are not comparable.",
+            r.counts.pruned
+        ));
+    }
     let (title, svg) = svg_of(r, "percent_ss");
     s.plot("percent_ss", title, svg);
     out.push(s);
@@ -412,6 +428,20 @@ fn sections(r: &Report) -> Vec<Section> {
         ),
         StoppedEarly::Unknown(why) => format!("Share stopped early: {why}."),
     });
+    if !r.time.compute.is_empty() {
+        s.para("Compute per phase (updates: the step a pruned trial reached, the curve length of the others):");
+        let mut t = Table::new(&["phase", "trials", "state", "updates", "trial time"]);
+        for c in &r.time.compute {
+            t.row(vec![
+                c.phase.map(phase_label).unwrap_or("all").into(),
+                c.trials.to_string().into(),
+                c.state.into(),
+                c.updates.to_string().into(),
+                secs(c.trial_s).into(),
+            ]);
+        }
+        s.table(&t);
+    }
     let (title, svg) = svg_of(r, "durations");
     s.plot("durations", title, svg);
     out.push(s);

@@ -148,3 +148,44 @@ pub fn live_slots_count_registered_workers<S: StudyStore>(store: &mut S) {
     store.heartbeat("b", &[], 30.0).expect("beats");
     assert_eq!(store.live_slots(60.0).expect("counts"), 3);
 }
+
+/// Intermediate results are stored as they come, fenced like results; a rung is decided once,
+/// and a prune marks the running trial pruned with its curve, step and value.
+pub fn keeps_intermediate_results_and_decides_each_rung_once<S: StudyStore>(store: &mut S) {
+    use crate::objective::Intermediate;
+    let r = |step, value| Intermediate { step, value };
+    let decision =
+        |trial, rung, step, value, promoted| RungDecision { trial, rung, step, value, promoted, decided_at: 10.0 };
+    store.create(&header(), &[trial(Phase::Initial, 1.0), trial(Phase::Initial, 2.0)]).expect("creates");
+    assert!(!store.report_intermediate(1, None, &[r(1, 0.5)]).expect("fenced"), "stored for a queued trial");
+    store.claim_next("a", 30.0).expect("claims");
+    store.claim_next("b", 30.0).expect("claims");
+    assert!(store.report_intermediate(1, Some("a"), &[r(1, 0.5), r(2, 0.7)]).expect("stores"));
+    assert!(!store.report_intermediate(1, Some("b"), &[r(3, 9.0)]).expect("fenced"), "b wrote a's trial");
+    assert!(store.report_intermediate(1, Some("a"), &[r(2, 0.8), r(3, 0.9)]).expect("stores"));
+    assert!(store.report_intermediate(2, Some("b"), &[r(1, 0.1)]).expect("stores"));
+    let got: Vec<(u64, u64, f64)> =
+        store.intermediate().expect("reads").iter().map(|i| (i.trial, i.step, i.value)).collect();
+    assert_eq!(got, vec![(1, 1, 0.5), (1, 2, 0.8), (1, 3, 0.9), (2, 1, 0.1)]);
+    assert!(store.record_rung(&decision(1, 0, 1, 0.5, true)).expect("records"));
+    assert!(!store.record_rung(&decision(1, 0, 1, 0.5, false)).expect("records"), "rung 0 decided twice");
+    assert!(store.record_rung(&decision(2, 0, 1, 0.1, false)).expect("records"));
+    let t = store.trials().expect("reads");
+    assert_eq!((t[0].state, t[0].pruned_step), (TrialState::Running, None));
+    assert_eq!(
+        (t[1].state, t[1].value, t[1].curve.clone(), t[1].pruned_step),
+        (TrialState::Pruned, Some(0.1), vec![0.1], Some(1))
+    );
+    assert!(t[1].state.is_finished());
+    // The pruned trial's worker is fenced off: no more results, no completion.
+    assert!(!store.report_intermediate(2, Some("b"), &[r(2, 0.2)]).expect("fenced"));
+    assert!(!store.finish_claimed(2, "b", &outcome(0.3)).expect("fenced"), "a pruned trial completed");
+    assert_eq!(store.heartbeat("b", &[2], 30.0).expect("beats"), Vec::<u64>::new());
+    // A prune of a trial that is no longer running records nothing.
+    assert!(store.finish_claimed(1, "a", &outcome(1.0)).expect("finishes"));
+    assert!(!store.record_rung(&decision(1, 1, 3, 0.9, false)).expect("records"));
+    let rungs: Vec<(u64, u32, bool)> =
+        store.rungs().expect("reads").iter().map(|d| (d.trial, d.rung, d.promoted)).collect();
+    assert_eq!(rungs, vec![(1, 0, true), (2, 0, false)]);
+    assert_eq!(store.trials().expect("reads")[0].state, TrialState::Complete);
+}

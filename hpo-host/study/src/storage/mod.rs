@@ -29,6 +29,13 @@
 //! times, then fails them with the reason. Lease clocks are the store's: the PostgreSQL server's
 //! clock, so the workers' clocks need not agree.
 //!
+//! ## Intermediate results and rungs (issue #51)
+//! A trial's intermediate results ([`StudyStore::report_intermediate`]) are stored as they
+//! arrive, one row per (trial, step), fenced like results; a pruner's decisions are rows of
+//! `rungs`, one per (trial, rung), written once ([`StudyStore::record_rung`]): a prune marks the
+//! trial `pruned` in the same transaction, so a killed coordinator never leaves a decision
+//! without its effect, and a resumed one never decides a rung twice.
+//!
 //! ## Layout
 //! One concern per file, re-exported here: `record` (what a store holds: header, trials, fits,
 //! workers), `error` ([`StoreError`]), `schema` (the tables, [`MIGRATIONS`], and how rows map to
@@ -48,9 +55,11 @@ mod url;
 pub use csv::write_csv;
 pub use error::StoreError;
 pub use record::{
-    CoordinatorRecord, FitRecord, NewTrial, Phase, Reclaimed, StudyHeader, TrialOutcome, TrialRecord, TrialState,
-    WorkerInfo, lease_expired_reason,
+    CoordinatorRecord, FitRecord, IntermediateRecord, NewTrial, Phase, Reclaimed, RungDecision, StudyHeader,
+    TrialOutcome, TrialRecord, TrialState, WorkerInfo, lease_expired_reason,
 };
+
+use crate::objective::Intermediate;
 pub use schema::{MIGRATIONS, Migration, SCHEMA_VERSION};
 pub use sqlite::SqliteStore;
 pub use url::{StorageUrl, redact_url};
@@ -105,6 +114,28 @@ pub trait StudyStore {
     fn release_coordinator(&mut self, worker_id: &str) -> Result<(), StoreError>;
     /// The current (or last) coordinator.
     fn coordinator(&self) -> Result<Option<CoordinatorRecord>, StoreError>;
+
+    // ---- intermediate results and rung decisions (issue #51) ----
+
+    /// Stores intermediate results of a running trial, one row per step (a step seen again, from
+    /// a retried attempt, replaces the old value). With `worker_id`, fenced: only while the trial
+    /// runs under that worker; without (a single-machine study), only while it runs. `false`
+    /// when fenced off (nothing stored).
+    fn report_intermediate(
+        &mut self,
+        number: u64,
+        worker_id: Option<&str>,
+        reports: &[Intermediate],
+    ) -> Result<bool, StoreError>;
+    /// Every stored intermediate result, by trial, then step.
+    fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError>;
+    /// Records `decision` unless (trial, rung) was already decided. A prune also marks the trial
+    /// pruned, in the same transaction: its stored intermediate values become its curve, with
+    /// the decision's step and value; only if the trial still runs (else nothing is recorded).
+    /// `true` when this call recorded the decision.
+    fn record_rung(&mut self, decision: &RungDecision) -> Result<bool, StoreError>;
+    /// Every rung decision, by trial, then rung.
+    fn rungs(&self) -> Result<Vec<RungDecision>, StoreError>;
 }
 
 impl<S: StudyStore + ?Sized> StudyStore for Box<S> {
@@ -161,6 +192,23 @@ impl<S: StudyStore + ?Sized> StudyStore for Box<S> {
     }
     fn coordinator(&self) -> Result<Option<CoordinatorRecord>, StoreError> {
         (**self).coordinator()
+    }
+    fn report_intermediate(
+        &mut self,
+        number: u64,
+        worker_id: Option<&str>,
+        reports: &[Intermediate],
+    ) -> Result<bool, StoreError> {
+        (**self).report_intermediate(number, worker_id, reports)
+    }
+    fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
+        (**self).intermediate()
+    }
+    fn record_rung(&mut self, decision: &RungDecision) -> Result<bool, StoreError> {
+        (**self).record_rung(decision)
+    }
+    fn rungs(&self) -> Result<Vec<RungDecision>, StoreError> {
+        (**self).rungs()
     }
 }
 

@@ -22,9 +22,10 @@ use super::schema::{
     json,
 };
 use super::{
-    CoordinatorRecord, FitRecord, NewTrial, Reclaimed, StoreError, StudyHeader, StudyStore, TrialOutcome, TrialRecord,
-    WorkerInfo, lease_expired_reason, redact_url,
+    CoordinatorRecord, FitRecord, IntermediateRecord, NewTrial, Reclaimed, RungDecision, StoreError, StudyHeader,
+    StudyStore, TrialOutcome, TrialRecord, WorkerInfo, lease_expired_reason, redact_url,
 };
+use crate::objective::Intermediate;
 use postgres::{Client, Config, NoTls, Row, Transaction};
 use std::cell::{Cell, RefCell};
 use std::time::Duration;
@@ -126,6 +127,7 @@ fn raw(r: &Row) -> Result<RawTrial, postgres::Error> {
         propose_seconds: r.try_get(14)?,
         worker: r.try_get(15)?,
         max_updates: r.try_get(16)?,
+        pruned_step: r.try_get(17)?,
     })
 }
 
@@ -484,6 +486,107 @@ impl StudyStore for PostgresStore {
         let row = self.client.borrow_mut().query_opt("SELECT worker_id, since FROM coordinator WHERE id = 1", &[])?;
         Ok(row.map(|r| CoordinatorRecord { worker_id: r.get(0), since: r.get(1) }))
     }
+
+    fn report_intermediate(
+        &mut self,
+        number: u64,
+        worker_id: Option<&str>,
+        reports: &[Intermediate],
+    ) -> Result<bool, StoreError> {
+        let mut client = self.client.borrow_mut();
+        let mut tx = client.transaction()?;
+        // The row lock keeps a concurrent fence (reclaim, prune) from passing between check and write.
+        let holds = tx
+            .query_opt(
+                "SELECT 1 FROM trials WHERE number = $1 AND state = 'running'
+                     AND ($2::text IS NULL OR worker_id = $2) FOR UPDATE",
+                &[&(number as i64), &worker_id],
+            )?
+            .is_some();
+        if !holds {
+            return Ok(false);
+        }
+        for r in reports {
+            tx.execute(
+                &format!(
+                    "INSERT INTO intermediate (trial, step, value, at) VALUES ($1, $2, $3, {NOW})
+                     ON CONFLICT (trial, step) DO UPDATE SET value = excluded.value, at = excluded.at"
+                ),
+                &[&(number as i64), &(r.step as i64), &r.value],
+            )?;
+        }
+        tx.commit()?;
+        Ok(true)
+    }
+
+    fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
+        let rows = self
+            .client
+            .borrow_mut()
+            .query("SELECT trial, step, value, at FROM intermediate ORDER BY trial, step", &[])?;
+        rows.iter()
+            .map(|r| -> Result<IntermediateRecord, StoreError> {
+                Ok(IntermediateRecord {
+                    trial: r.try_get::<_, i64>(0)? as u64,
+                    step: r.try_get::<_, i64>(1)? as u64,
+                    value: r.try_get(2)?,
+                    at: r.try_get(3)?,
+                })
+            })
+            .collect()
+    }
+
+    fn record_rung(&mut self, d: &RungDecision) -> Result<bool, StoreError> {
+        let mut client = self.client.borrow_mut();
+        let mut tx = client.transaction()?;
+        let (trial, rung) = (d.trial as i64, i64::from(d.rung));
+        if tx.query_opt("SELECT 1 FROM rungs WHERE trial = $1 AND rung = $2", &[&trial, &rung])?.is_some() {
+            return Ok(false);
+        }
+        if !d.promoted {
+            let curve: Vec<f64> = tx
+                .query("SELECT value FROM intermediate WHERE trial = $1 ORDER BY step", &[&trial])?
+                .iter()
+                .map(|r| r.get(0))
+                .collect();
+            let n = tx.execute(
+                &format!(
+                    "UPDATE trials SET state = 'pruned', value = $2, curve_json = $3, pruned_step = $4, error = NULL,
+                         finished_at = {NOW}, lease_until = NULL WHERE number = $1 AND state = 'running'"
+                ),
+                &[&trial, &d.value, &json("curve_json", &curve)?, &(d.step as i64)],
+            )?;
+            if n == 0 {
+                return Ok(false);
+            }
+        }
+        // Primary key (trial, rung): a second coordinator's insert fails rather than decide twice.
+        tx.execute(
+            "INSERT INTO rungs (trial, rung, step, value, promoted, decided_at) VALUES ($1, $2, $3, $4, $5, $6)",
+            &[&trial, &rung, &(d.step as i64), &d.value, &i64::from(d.promoted), &d.decided_at],
+        )?;
+        tx.commit()?;
+        Ok(true)
+    }
+
+    fn rungs(&self) -> Result<Vec<RungDecision>, StoreError> {
+        let rows = self
+            .client
+            .borrow_mut()
+            .query("SELECT trial, rung, step, value, promoted, decided_at FROM rungs ORDER BY trial, rung", &[])?;
+        rows.iter()
+            .map(|r| -> Result<RungDecision, StoreError> {
+                Ok(RungDecision {
+                    trial: r.try_get::<_, i64>(0)? as u64,
+                    rung: r.try_get::<_, i64>(1)? as u32,
+                    step: r.try_get::<_, i64>(2)? as u64,
+                    value: r.try_get(3)?,
+                    promoted: r.try_get::<_, i64>(4)? != 0,
+                    decided_at: r.try_get(5)?,
+                })
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -514,10 +617,11 @@ mod tests {
         conformance::expired_leases_are_retried_up_to_the_cap(&mut store(&pg, "leases"));
         conformance::one_coordinator_at_a_time(&mut store(&pg, "coord"), &mut store(&pg, "coord"));
         conformance::live_slots_count_registered_workers(&mut store(&pg, "slots"));
+        conformance::keeps_intermediate_results_and_decides_each_rung_once(&mut store(&pg, "rungs"));
         // A study's tables live in its own schema; migrations ran once per schema.
         let s = store(&pg, "round-trip");
         assert_eq!(s.schema(), "egodrive_round-trip");
-        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3]);
+        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3, 4]);
         assert_eq!(store(&pg, "requeue").trials().expect("reads").len(), 2);
     }
 

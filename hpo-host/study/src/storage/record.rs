@@ -27,6 +27,9 @@ pub enum TrialState {
     Complete,
     /// Finished without a usable value (crash, NaN, timeout).
     Failed,
+    /// Stopped by the study's pruner (issue #51) at [`TrialRecord::pruned_step`]: its value is
+    /// the objective it had reached there, not a finished run's.
+    Pruned,
 }
 
 impl Phase {
@@ -45,12 +48,13 @@ impl TrialState {
             TrialState::Running => "running",
             TrialState::Complete => "complete",
             TrialState::Failed => "failed",
+            TrialState::Pruned => "pruned",
         }
     }
 
-    /// Whether the trial has finished (complete or failed).
+    /// Whether the trial has finished (complete, failed or pruned).
     pub fn is_finished(self) -> bool {
-        matches!(self, TrialState::Complete | TrialState::Failed)
+        matches!(self, TrialState::Complete | TrialState::Failed | TrialState::Pruned)
     }
 }
 
@@ -68,6 +72,7 @@ pub(super) fn parse_state(s: &str) -> Option<TrialState> {
         "running" => Some(TrialState::Running),
         "complete" => Some(TrialState::Complete),
         "failed" => Some(TrialState::Failed),
+        "pruned" => Some(TrialState::Pruned),
         _ => None,
     }
 }
@@ -123,10 +128,12 @@ pub struct TrialRecord {
     pub params: Vec<f64>,
     /// Seed.
     pub seed: u64,
-    /// Objective value (complete trials).
+    /// Objective value (complete trials; a pruned trial: the value it had reached when stopped).
     pub value: Option<f64>,
-    /// Learning curve as reported.
+    /// Learning curve as reported (a pruned trial: its intermediate values, in step order).
     pub curve: Vec<f64>,
+    /// The step (resource) a pruned trial had reached when it was stopped.
+    pub pruned_step: Option<u64>,
     /// The budget of updates the trial ran under, as its trainer reported it (the trial
     /// protocol's `max_updates`); `None` for objectives that report none.
     pub max_updates: Option<u64>,
@@ -202,6 +209,38 @@ pub enum TrialOutcome {
         /// The reason, as displayed.
         error: String,
     },
+}
+
+/// One stored intermediate result of a trial (the trial protocol's `{"step": …, "value": …}`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IntermediateRecord {
+    /// Trial number.
+    pub trial: u64,
+    /// Resource spent (PPO updates).
+    pub step: u64,
+    /// The objective at that step.
+    pub value: f64,
+    /// Unix time it was stored.
+    pub at: f64,
+}
+
+/// A pruner's decision on one trial at one rung, taken once by the coordinator and kept, so a
+/// resumed study never decides a rung twice ([`StudyStore::record_rung`](super::StudyStore::record_rung)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RungDecision {
+    /// Trial number.
+    pub trial: u64,
+    /// Rung index (ASHA: rung k sits at `min_resource · eta^k`; the median pruner records only
+    /// its one decision, a prune, as rung 0).
+    pub rung: u32,
+    /// The step whose value was judged.
+    pub step: u64,
+    /// That value.
+    pub value: f64,
+    /// Promoted (runs on) or pruned (stopped).
+    pub promoted: bool,
+    /// Unix time of the decision.
+    pub decided_at: f64,
 }
 
 /// A stored GP fit.

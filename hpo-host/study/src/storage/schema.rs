@@ -8,7 +8,7 @@ use crate::engine::Direction;
 use serde::{Deserialize, Serialize};
 
 /// The newest schema version this build writes and reads (the last of [`MIGRATIONS`]).
-pub const SCHEMA_VERSION: i64 = 3;
+pub const SCHEMA_VERSION: i64 = 4;
 
 /// One step of the schema.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,6 +60,18 @@ pub const MIGRATIONS: &[Migration] = &[
         name: "a trial's update budget, as its trainer reported it",
         sql: "ALTER TABLE trials ADD COLUMN max_updates BIGINT;",
     },
+    Migration {
+        version: 4,
+        name: "intermediate results, rung decisions and pruned trials",
+        sql: "ALTER TABLE trials ADD COLUMN pruned_step BIGINT;
+              CREATE TABLE IF NOT EXISTS intermediate (
+                  trial BIGINT NOT NULL, step BIGINT NOT NULL, value DOUBLE PRECISION NOT NULL,
+                  at DOUBLE PRECISION NOT NULL, PRIMARY KEY (trial, step));
+              CREATE TABLE IF NOT EXISTS rungs (
+                  trial BIGINT NOT NULL, rung BIGINT NOT NULL, step BIGINT NOT NULL,
+                  value DOUBLE PRECISION NOT NULL, promoted BIGINT NOT NULL,
+                  decided_at DOUBLE PRECISION NOT NULL, PRIMARY KEY (trial, rung));",
+    },
 ];
 
 /// The table that records applied migrations (both backends).
@@ -68,7 +80,7 @@ pub(crate) const MIGRATIONS_TABLE: &str = "CREATE TABLE IF NOT EXISTS schema_mig
 
 /// The trial columns every backend selects, in [`RawTrial`]'s order.
 pub(crate) const TRIAL_COLUMNS: &str = "number, phase, state, unit_json, params_json, seed, value, curve_json, error, \
-    attempts, created_at, started_at, finished_at, ask_batch, propose_seconds, worker_id, max_updates";
+    attempts, created_at, started_at, finished_at, ask_batch, propose_seconds, worker_id, max_updates, pruned_step";
 
 /// A trial row as read, before its text and JSON columns are parsed (shared by the backends).
 pub(crate) struct RawTrial {
@@ -89,6 +101,7 @@ pub(crate) struct RawTrial {
     pub propose_seconds: Option<f64>,
     pub worker: Option<String>,
     pub max_updates: Option<i64>,
+    pub pruned_step: Option<i64>,
 }
 
 impl RawTrial {
@@ -105,6 +118,7 @@ impl RawTrial {
             value: self.value,
             curve: from_json("curve_json", &self.curve)?,
             max_updates: self.max_updates.map(|m| m as u64),
+            pruned_step: self.pruned_step.map(|m| m as u64),
             error: self.error,
             attempts: self.attempts as u32,
             created_at: self.created_at,

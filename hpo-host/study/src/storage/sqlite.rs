@@ -6,9 +6,10 @@ use super::schema::{
     json,
 };
 use super::{
-    CoordinatorRecord, FitRecord, NewTrial, Reclaimed, StoreError, StudyHeader, StudyStore, TrialOutcome, TrialRecord,
-    WorkerInfo, lease_expired_reason, unix_now,
+    CoordinatorRecord, FitRecord, IntermediateRecord, NewTrial, Reclaimed, RungDecision, StoreError, StudyHeader,
+    StudyStore, TrialOutcome, TrialRecord, WorkerInfo, lease_expired_reason, unix_now,
 };
+use crate::objective::Intermediate;
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use std::path::Path;
 
@@ -119,6 +120,7 @@ impl SqliteStore {
             propose_seconds: r.get(14)?,
             worker: r.get(15)?,
             max_updates: r.get(16)?,
+            pruned_step: r.get(17)?,
         })
     }
 }
@@ -396,6 +398,97 @@ impl StudyStore for SqliteStore {
             })
             .optional()?)
     }
+
+    fn report_intermediate(
+        &mut self,
+        number: u64,
+        worker_id: Option<&str>,
+        reports: &[Intermediate],
+    ) -> Result<bool, StoreError> {
+        let now = unix_now();
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+        let holds: i64 = tx.query_row(
+            "SELECT COUNT(*) FROM trials WHERE number = ?1 AND state = 'running'
+                 AND (?2 IS NULL OR worker_id = ?2)",
+            params![number as i64, worker_id],
+            |r| r.get(0),
+        )?;
+        if holds == 0 {
+            return Ok(false);
+        }
+        for r in reports {
+            tx.execute(
+                "INSERT INTO intermediate (trial, step, value, at) VALUES (?1, ?2, ?3, ?4)
+                 ON CONFLICT (trial, step) DO UPDATE SET value = excluded.value, at = excluded.at",
+                params![number as i64, r.step as i64, r.value, now],
+            )?;
+        }
+        tx.commit()?;
+        Ok(true)
+    }
+
+    fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
+        let mut stmt = self.conn.prepare("SELECT trial, step, value, at FROM intermediate ORDER BY trial, step")?;
+        let rows = stmt.query_map([], |r| {
+            Ok(IntermediateRecord {
+                trial: r.get::<_, i64>(0)? as u64,
+                step: r.get::<_, i64>(1)? as u64,
+                value: r.get(2)?,
+                at: r.get(3)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    fn record_rung(&mut self, d: &RungDecision) -> Result<bool, StoreError> {
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+        let decided: i64 = tx.query_row(
+            "SELECT COUNT(*) FROM rungs WHERE trial = ?1 AND rung = ?2",
+            params![d.trial as i64, i64::from(d.rung)],
+            |r| r.get(0),
+        )?;
+        if decided > 0 {
+            return Ok(false);
+        }
+        if !d.promoted {
+            let curve: Vec<f64> = {
+                let mut stmt = tx.prepare("SELECT value FROM intermediate WHERE trial = ?1 ORDER BY step")?;
+                let rows = stmt.query_map([d.trial as i64], |r| r.get(0))?;
+                rows.collect::<Result<_, _>>()?
+            };
+            let n = tx.execute(
+                "UPDATE trials SET state = 'pruned', value = ?2, curve_json = ?3, pruned_step = ?4, error = NULL,
+                     finished_at = ?5, lease_until = NULL WHERE number = ?1 AND state = 'running'",
+                params![d.trial as i64, d.value, json("curve_json", &curve)?, d.step as i64, d.decided_at],
+            )?;
+            if n == 0 {
+                return Ok(false);
+            }
+        }
+        tx.execute(
+            "INSERT INTO rungs (trial, rung, step, value, promoted, decided_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![d.trial as i64, i64::from(d.rung), d.step as i64, d.value, i64::from(d.promoted), d.decided_at],
+        )?;
+        tx.commit()?;
+        Ok(true)
+    }
+
+    fn rungs(&self) -> Result<Vec<RungDecision>, StoreError> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT trial, rung, step, value, promoted, decided_at FROM rungs ORDER BY trial, rung")?;
+        let rows = stmt.query_map([], |r| {
+            Ok(RungDecision {
+                trial: r.get::<_, i64>(0)? as u64,
+                rung: r.get::<_, i64>(1)? as u32,
+                step: r.get::<_, i64>(2)? as u64,
+                value: r.get(3)?,
+                promoted: r.get::<_, i64>(4)? != 0,
+                decided_at: r.get(5)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
 }
 
 #[cfg(test)]
@@ -443,13 +536,19 @@ mod tests {
     }
 
     #[test]
+    fn sqlite_keeps_intermediate_results_and_decides_each_rung_once() {
+        let (_d, mut s) = store();
+        conformance::keeps_intermediate_results_and_decides_each_rung_once(&mut s);
+    }
+
+    #[test]
     fn sqlite_live_slots_count_registered_workers() {
         let (_d, mut s) = store();
         conformance::live_slots_count_registered_workers(&mut s);
     }
 
     /// A file written before `schema_migrations` (schema 1, `user_version = 1`) opens: its
-    /// trials are kept and migrations 2 and 3 are applied.
+    /// trials are kept and migrations 2 to 4 are applied.
     #[test]
     fn a_schema_1_file_is_migrated_in_place() {
         let dir = tempfile::tempdir().expect("tempdir");
@@ -472,13 +571,13 @@ mod tests {
             .expect("writes a schema-1 file");
         }
         let mut s = SqliteStore::open(&path).expect("migrates");
-        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3]);
+        assert_eq!(s.applied_migrations().expect("reads"), vec![1, 2, 3, 4]);
         let t = s.trials().expect("reads");
         assert_eq!((t.len(), t[0].value, t[0].worker.clone(), t[0].max_updates), (1, Some(2.5), None, None));
         s.register_worker(&WorkerInfo { worker_id: "w".into(), host: "h".into(), pid: 1, slots: 1 })
             .expect("new table");
         drop(s);
-        assert_eq!(SqliteStore::open(&path).expect("reopens").applied_migrations().expect("reads"), vec![1, 2, 3]);
+        assert_eq!(SqliteStore::open(&path).expect("reopens").applied_migrations().expect("reads"), vec![1, 2, 3, 4]);
     }
 
     #[test]

@@ -19,6 +19,13 @@
 //! free slot asks at once, and which trials have finished by then (and which are pending) depends
 //! on the order the children happen to finish in.
 //!
+//! Pruning (issue #51, [`crate::pruner`]): children's intermediate results are stored as they
+//! arrive; with a pruner, the runner decides each rung of each running trial once (stored), stops
+//! a pruned child (SIGTERM, then SIGKILL) and starts the next queued trial on its slot. Pruned
+//! trials are told to the optimiser as failed (never proposed again) and, with `surrogate =
+//! "extrapolate"`, seen by the GP at their extrapolated final value. With `pruner = "none"` the
+//! trials and values are those of a study without pruners.
+//!
 //! ## Layout
 //! `spec` — the study file ([`StudySpec`]) and its validation into a [`StudyPlan`]; `runner` —
 //! creating or resuming a study in a store, its initial design and seeds, and [`run`].
@@ -28,6 +35,6 @@ mod spec;
 
 pub use runner::{
     STREAM_ASK, STREAM_TRIAL, StudyError, StudyProgress, create_or_check, derive_seed, ego_trials, initial_design,
-    prepare, run, trial_input,
+    load_prune_state, prepare, run, set_provisional, trial_input,
 };
 pub use spec::{BudgetSpec, Schedule, StudyPlan, StudySpec, StudySpecError};

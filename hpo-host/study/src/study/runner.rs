@@ -6,7 +6,8 @@ use super::spec::{Schedule, StudyPlan};
 use crate::clock::unix_now as now;
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{AskError, FitSummary, Optimizer, Proposal, TellError};
-use crate::objective::{CommandObjective, RunError, RunningTrial, TrialInput};
+use crate::objective::{CommandObjective, RunError, RunningTrial, STOP_GRACE, TrialInput};
+use crate::pruner::{PruneState, stand_ins};
 use crate::space::{ParameterKind, SearchSpace};
 use crate::storage::{
     FitRecord, NewTrial, Phase, StoreError, StudyHeader, StudyStore, TrialOutcome, TrialRecord, TrialState,
@@ -30,7 +31,7 @@ pub enum StudyError {
         path: PathBuf,
         /// Stored name.
         found: String,
-        /// What differs (space, seed, direction, objective).
+        /// What differs (space, seed, direction, objective, pruner).
         what: &'static str,
     },
     /// The trial program could not be started at all (missing, not executable): every trial
@@ -62,6 +63,8 @@ pub struct StudyProgress {
     pub finished: usize,
     /// Of which failed.
     pub failed: usize,
+    /// Of which pruned.
+    pub pruned: usize,
     /// Running now.
     pub running: usize,
     /// Budget.
@@ -163,6 +166,9 @@ pub fn create_or_check<S: StudyStore + ?Sized>(
                 // Another program or config under the same name would mix two objectives'
                 // values in one GP.
                 Some("objective")
+            } else if stored_table(&h.config_toml, "pruner") != stored_table(&plan.source, "pruner") {
+                // Resuming a study under another pruner would judge its rungs by two rules.
+                Some("pruner")
             } else {
                 None
             };
@@ -190,7 +196,12 @@ pub fn create_or_check<S: StudyStore + ?Sized>(
 
 /// The `[objective]` table of a stored study file, as TOML (`None` if the text does not parse).
 fn stored_objective(config_toml: &str) -> Option<toml::Value> {
-    config_toml.parse::<toml::Table>().ok()?.get("objective").cloned()
+    stored_table(config_toml, "objective")
+}
+
+/// Table `key` of a stored study file (`None` if absent: `[pruner]` is absent for `none`).
+fn stored_table(config_toml: &str, key: &str) -> Option<toml::Value> {
+    config_toml.parse::<toml::Table>().ok()?.get(key).cloned()
 }
 
 /// The study's initial design: the maximin Latin hypercube of its seed, snapped, with each
@@ -235,13 +246,17 @@ pub fn run<S: StudyStore>(
     tell_in_order(&mut optimizer, &trials, &mut next_tell)?;
     let mut next_batch = store.fits()?.last().map(|f| f.ask_batch + 1).unwrap_or(1);
     let mut running: BTreeMap<u64, RunningTrial> = BTreeMap::new();
+    // What the pruner knows: every stored intermediate result and rung decision.
+    let mut prune = load_prune_state(store)?;
     let snapshot = |trials: &BTreeMap<u64, TrialRecord>, running: usize, optimizer: &Optimizer| {
         let finished = trials.values().filter(|t| t.state.is_finished()).count();
         let failed = trials.values().filter(|t| t.state == TrialState::Failed).count();
+        let pruned = trials.values().filter(|t| t.state == TrialState::Pruned).count();
         let initial_open = trials.values().any(|t| t.phase == Phase::Initial && !t.state.is_finished());
         StudyProgress {
             finished,
             failed,
+            pruned,
             running,
             total: plan.total,
             best: optimizer.best(),
@@ -251,11 +266,17 @@ pub fn run<S: StudyStore>(
     progress(&snapshot(&trials, 0, &optimizer));
     loop {
         let mut changed = false;
-        // 1. Collect finished children.
+        // 1. Store intermediate results as they come, then collect finished children.
+        let mut reported = false;
+        for (&number, r) in running.iter_mut() {
+            reported |= store_intermediate(store, &mut prune, number, r)?;
+        }
         let done: Vec<(u64, Result<_, _>)> =
             running.iter_mut().filter_map(|(&n, r)| r.poll().map(|res| (n, res))).collect();
         for (number, result) in done {
-            running.remove(&number);
+            if let Some(mut r) = running.remove(&number) {
+                store_intermediate(store, &mut prune, number, &mut r)?;
+            }
             let outcome = match result {
                 Ok(out) => TrialOutcome::Complete { value: out.value, curve: out.curve, max_updates: out.max_updates },
                 Err(e) => TrialOutcome::Failed { error: e.to_string() },
@@ -280,6 +301,29 @@ pub fn run<S: StudyStore>(
             }
             changed = true;
         }
+        // 1b. Rung decisions on the trials still running; a pruned child is stopped, its slot freed.
+        if plan.pruner.is_active() && (reported || changed) {
+            let all: Vec<TrialRecord> = trials.values().cloned().collect();
+            for d in plan.pruner.decide(&all, &prune, plan.direction, now()) {
+                let recorded = store.record_rung(&d)?;
+                prune.decided.insert((d.trial, d.rung));
+                if !recorded || d.promoted {
+                    continue;
+                }
+                if let Some(mut r) = running.remove(&d.trial) {
+                    r.stop(STOP_GRACE);
+                }
+                log::info!("trial {} pruned at step {} (value {})", d.trial, d.step, d.value);
+                if let Some(t) = trials.get_mut(&d.trial) {
+                    t.state = TrialState::Pruned;
+                    t.value = Some(d.value);
+                    t.pruned_step = Some(d.step);
+                    t.curve = prune.reports.get(&d.trial).map(|r| r.values().copied().collect()).unwrap_or_default();
+                    t.finished_at = Some(d.decided_at);
+                }
+                changed = true;
+            }
+        }
         tell_in_order(&mut optimizer, &trials, &mut next_tell)?;
         let initial_open = trials.values().any(|t| t.phase == Phase::Initial && !t.state.is_finished());
         let slots = if initial_open { plan.initial_workers } else { plan.workers };
@@ -296,6 +340,8 @@ pub fn run<S: StudyStore>(
             if let Some(n) = n {
                 let pending: Vec<Vec<f64>> =
                     running.keys().filter_map(|k| trials.get(k)).map(|t| t.unit.clone()).collect();
+                let all: Vec<TrialRecord> = trials.values().cloned().collect();
+                set_provisional(&mut optimizer, plan, &all, &prune)?;
                 let proposal = optimizer.ask(n, &pending, derive_seed(plan.seed, STREAM_ASK, next_batch))?;
                 let finished = trials.values().filter(|t| t.state.is_finished()).count();
                 let (new, fit) = ego_trials(plan, &proposal, created, next_batch, finished, now());
@@ -313,6 +359,7 @@ pub fn run<S: StudyStore>(
                             seed: t.seed,
                             value: None,
                             curve: Vec::new(),
+                            pruned_step: None,
                             max_updates: None,
                             error: None,
                             attempts: 0,
@@ -380,6 +427,53 @@ pub fn run<S: StudyStore>(
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+}
+
+/// The pruner's view of a store: its intermediate results and rung decisions.
+pub fn load_prune_state<S: StudyStore + ?Sized>(store: &S) -> Result<PruneState, StoreError> {
+    let mut state = PruneState::default();
+    for r in store.intermediate()? {
+        state.report(r.trial, r.step, r.value);
+    }
+    state.decided = store.rungs()?.iter().map(|d| (d.trial, d.rung)).collect();
+    Ok(state)
+}
+
+/// Stores the intermediate results `r` printed since the last call (single-machine study: not
+/// fenced by worker); `true` if there were any.
+fn store_intermediate<S: StudyStore>(
+    store: &mut S,
+    prune: &mut PruneState,
+    number: u64,
+    r: &mut RunningTrial,
+) -> Result<bool, StoreError> {
+    let reports = r.take_intermediate();
+    if reports.is_empty() {
+        return Ok(false);
+    }
+    store.report_intermediate(number, None, &reports)?;
+    for i in &reports {
+        prune.report(number, i.step, i.value);
+    }
+    Ok(true)
+}
+
+/// Gives the optimiser the pruned trials' stand-in values before an ask ([`stand_ins`]; nothing
+/// without a pruner). Pruned trials are told as failed, so their points are never proposed
+/// again either way.
+pub fn set_provisional(
+    optimizer: &mut Optimizer,
+    plan: &StudyPlan,
+    trials: &[TrialRecord],
+    prune: &PruneState,
+) -> Result<(), StudyError> {
+    let Some(surrogate) = plan.pruner.surrogate() else { return Ok(()) };
+    let units: BTreeMap<u64, &Vec<f64>> = trials.iter().map(|t| (t.number, &t.unit)).collect();
+    let provisional: Vec<(Vec<f64>, f64)> = stand_ins(surrogate, trials, prune)
+        .into_iter()
+        .filter_map(|(n, v)| units.get(&n).map(|u| ((*u).clone(), v)))
+        .collect();
+    optimizer.set_provisional(provisional).map_err(|source| StudyError::Replay { number: 0, source })
 }
 
 /// Tells the optimiser the finished trials from `next` on, in trial-number order, stopping at

@@ -4,6 +4,7 @@
 
 use crate::engine::{Direction, OptimizerConfig, OptimizerSettings, OptimizerSettingsError};
 use crate::objective::{Objective, ObjectiveError, ObjectiveSpec};
+use crate::pruner::{Pruner, PrunerError, PrunerSpec};
 use crate::space::{SearchSpace, SearchSpaceSpec, SpaceError};
 use serde::{Deserialize, Serialize};
 
@@ -62,6 +63,10 @@ pub struct StudySpec {
     /// Search space; default: the synthetic function's domain, the paper's six for the PPO trainer.
     #[serde(default)]
     pub space: Option<SearchSpaceSpec>,
+    /// Stopping hopeless trials on their intermediate results (default `none`; issue #51). Left
+    /// out of the re-serialised file when `none`, so such a study's stored file is as before.
+    #[serde(default, skip_serializing_if = "PrunerSpec::is_none")]
+    pub pruner: PrunerSpec,
 }
 
 fn default_schedule() -> Schedule {
@@ -86,6 +91,9 @@ pub enum StudySpecError {
     /// The optimiser settings are invalid.
     #[error("invalid optimizer settings")]
     Optimizer(#[from] OptimizerSettingsError),
+    /// The pruner settings are invalid.
+    #[error("invalid pruner settings")]
+    Pruner(#[from] PrunerError),
     /// A command objective needs an explicit space.
     #[error("a command objective needs a [space] with [[space.parameter]] tables")]
     MissingSpace,
@@ -142,6 +150,8 @@ pub struct StudyPlan {
     pub optimizer: OptimizerConfig,
     /// Space.
     pub space: SearchSpace,
+    /// Pruner.
+    pub pruner: Pruner,
     /// The checked study spec re-serialised as TOML (defaults filled in), stored with the study.
     pub source: String,
 }
@@ -162,6 +172,7 @@ impl StudySpec {
             (None, ObjectiveSpec::Command { .. }) => return Err(StudySpecError::MissingSpace),
         };
         let optimizer = self.optimizer.check()?;
+        let pruner = self.pruner.check()?;
         let initial_workers = self.initial_workers.unwrap_or(self.workers);
         let q = self.q.unwrap_or(self.workers);
         for (which, got) in [
@@ -195,6 +206,7 @@ impl StudySpec {
             objective,
             optimizer,
             space,
+            pruner,
             source: toml::to_string(self).map_err(|e| StudySpecError::Toml { message: e.to_string() })?,
         })
     }
@@ -286,10 +298,22 @@ function = "branin"
             BatchStrategy::ConstantLiar { lie: Lie::Min },
             BatchStrategy::MonteCarloQei { samples: 8 },
         ];
+        use crate::pruner::PrunedSurrogate;
+        let pruners = [
+            PrunerSpec::Median { startup_trials: 5, warmup_steps: 1, surrogate: PrunedSurrogate::Ignore },
+            PrunerSpec::Asha {
+                eta: 3,
+                min_resource: 1,
+                max_resource: Some(9),
+                surrogate: PrunedSurrogate::Extrapolate,
+            },
+            PrunerSpec::None,
+        ];
         let mut schema = std::collections::BTreeSet::new();
-        for (objective, strategy) in objectives.into_iter().zip(strategies) {
+        for ((objective, strategy), pruner) in objectives.into_iter().zip(strategies).zip(pruners) {
             spec.objective = objective;
             spec.optimizer.strategy = strategy;
+            spec.pruner = pruner;
             let value = toml::Value::try_from(&spec).expect("serialises");
             leaf_keys("", &value, &mut schema);
         }
