@@ -6,6 +6,8 @@
 //! Budgets are counted in evaluations, initial design included, as the papers and the other
 //! libraries count them: 20 initial + 40 more at q = 4 is 60 evaluations in 10 batches.
 
+pub mod pruning;
+
 use crate::design::{MaximinLatinHypercube, SamplingMethod};
 use crate::engine::{AskError, Direction, Optimizer, OptimizerConfig, TellError};
 use crate::objective::{CommandObjective, RunError, TrialInput};
