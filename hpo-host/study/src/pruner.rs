@@ -291,7 +291,7 @@ impl Pruner {
                         continue;
                     }
                     at_step.sort_by(f64::total_cmp);
-                    let median = crate::bench::median(&at_step);
+                    let median = median(&at_step);
                     if direction.to_internal(value) > median {
                         out.push(RungDecision {
                             trial: t.number,
@@ -307,6 +307,12 @@ impl Pruner {
         }
         out
     }
+}
+
+/// The median of a sorted, non-empty slice (the mean of the middle two for an even length).
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) }
 }
 
 /// The stand-in values the GP reads for pruned trials, (trial number, value) in number order:
@@ -353,7 +359,7 @@ pub fn extrapolate_pruned(trials: &[TrialRecord], state: &PruneState) -> Vec<(u6
                 return None;
             }
             gains.sort_by(f64::total_cmp);
-            Some((t.number, value + crate::bench::median(&gains)))
+            Some((t.number, value + median(&gains)))
         })
         .collect()
 }

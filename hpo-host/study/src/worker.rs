@@ -18,6 +18,13 @@
 //! 4. **exit** when the budget is created and every trial has finished (the last coordinator
 //!    stores the closing GP fit first).
 //!
+//! Pruning (issue #51, [`crate::pruner`]): each worker stores its children's intermediate
+//! results as they arrive, fenced by its worker id; the coordinator takes the rung decisions for
+//! every running trial on any machine, once per trial and rung ([`StudyStore::record_rung`]: a
+//! prune marks the trial pruned in the same transaction); the worker that runs a pruned trial
+//! sees it in the store and stops its child. A worker killed mid-trial loses nothing: its results
+//! and the decisions stay, and its trial comes back after the lease.
+//!
 //! A thread with its own connection renews the worker's heartbeat and the leases of its trials
 //! every `heartbeat` (default a third of the lease) even while the coordinator is busy fitting
 //! the GP; if a lease was lost anyway (the worker was paused past it), the main loop kills that

@@ -170,6 +170,9 @@ pub struct PruningRun {
     pub regret: f64,
     /// Whether the trial with the best true final value among those run was pruned.
     pub true_best_pruned: bool,
+    /// Share of the best tenth of the trials run (by true final value, at least one) that were
+    /// pruned: how often the early ranking threw away a good trial.
+    pub top_tenth_pruned: f64,
 }
 
 /// One arm over all seeds.
@@ -187,6 +190,8 @@ pub struct PruningArmReport {
     pub median_updates: f64,
     /// Seeds in which the best trial run (true final value) was pruned.
     pub true_best_pruned: usize,
+    /// Median over seeds of [`PruningRun::top_tenth_pruned`].
+    pub median_top_tenth_pruned: f64,
     /// Per seed.
     pub runs: Vec<PruningRun>,
 }
@@ -342,6 +347,10 @@ pub fn run_arm(
         .ok_or(BenchError::Empty)?;
     let true_best = trials.values().max_by(|a, b| a.true_final.total_cmp(&b.true_final)).ok_or(BenchError::Empty)?;
     let count = |state| trials.values().filter(|t| t.state == state).count();
+    let mut by_truth: Vec<&SimTrial> = trials.values().collect();
+    by_truth.sort_by(|a, b| b.true_final.total_cmp(&a.true_final));
+    let tenth = by_truth.len().div_ceil(10).max(1);
+    let top_pruned = by_truth[..tenth].iter().filter(|t| t.state == TrialState::Pruned).count();
     Ok(PruningRun {
         seed,
         trials: trials.len(),
@@ -354,6 +363,7 @@ pub fn run_arm(
         best_true_final: picked.true_final,
         regret: reference - picked.true_final,
         true_best_pruned: true_best.state == TrialState::Pruned,
+        top_tenth_pruned: top_pruned as f64 / tenth as f64,
     })
 }
 
@@ -409,6 +419,7 @@ pub fn run_pruning_bench(
                 median_trials: m(|r| r.trials as f64),
                 median_updates: m(|r| r.updates as f64),
                 true_best_pruned: runs.iter().filter(|r| r.true_best_pruned).count(),
+                median_top_tenth_pruned: m(|r| r.top_tenth_pruned),
                 runs,
             }
         })

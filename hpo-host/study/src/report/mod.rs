@@ -99,17 +99,29 @@ pub struct ComputeRow {
     pub state: &'static str,
     /// Trials.
     pub trials: usize,
-    /// Resource spent: the step a pruned trial reached, the last intermediate step (or the curve
-    /// length) of the others.
+    /// Resource spent ([`updates_spent`]): the step a pruned trial reached, the last
+    /// intermediate step (else the curve length) of the others.
     pub updates: u64,
     /// Their trial time, seconds.
     pub trial_s: f64,
 }
 
-/// The resource a finished trial spent: the step a pruned trial reached; otherwise its last
-/// intermediate step, else its learning curve's length.
-pub fn updates_spent(t: &TrialRecord) -> u64 {
-    t.pruned_step.unwrap_or(t.curve.len() as u64)
+/// The resource a finished trial spent: the step a pruned trial reached; otherwise the last
+/// step it reported an intermediate result at (`last_reported`), else its curve's length.
+pub fn updates_spent(t: &TrialRecord, last_reported: Option<u64>) -> u64 {
+    t.pruned_step.or(last_reported).unwrap_or(t.curve.len() as u64)
+}
+
+/// The last step each trial reported an intermediate result at.
+pub fn last_reported_steps<S: StudyStore + ?Sized>(
+    store: &S,
+) -> Result<std::collections::BTreeMap<u64, u64>, StoreError> {
+    let mut last = std::collections::BTreeMap::new();
+    for r in store.intermediate()? {
+        let e = last.entry(r.trial).or_insert(r.step);
+        *e = (*e).max(r.step);
+    }
+    Ok(last)
 }
 
 /// One parameter of the best trial, placed in its range.
@@ -397,14 +409,17 @@ impl Report {
         let header = store.header()?.ok_or(ReportError::NoStudy)?;
         let trials = store.trials()?;
         let fits = store.fits()?;
-        Report::analyse(header, trials, &fits, options)
+        let last_reported = last_reported_steps(store)?;
+        Report::analyse(header, trials, &fits, &last_reported, options)
     }
 
-    /// Analyses a study's header, trials and stored GP fits.
+    /// Analyses a study's header, trials, stored GP fits and the last step each trial reported
+    /// an intermediate result at ([`last_reported_steps`]).
     pub fn analyse(
         header: StudyHeader,
         trials: Vec<TrialRecord>,
         fits: &[FitRecord],
+        last_reported: &std::collections::BTreeMap<u64, u64>,
         options: &ReportOptions,
     ) -> Result<Report, ReportError> {
         let spec = StudySpec::from_toml(&header.config_toml).map_err(ReportError::Spec)?;
@@ -535,7 +550,7 @@ impl Report {
                     phase,
                     state,
                     trials: these.len(),
-                    updates: these.iter().map(|t| updates_spent(t)).sum(),
+                    updates: these.iter().map(|t| updates_spent(t, last_reported.get(&t.number).copied())).sum(),
                     trial_s: these.iter().filter_map(|t| duration(t)).sum(),
                 });
             }

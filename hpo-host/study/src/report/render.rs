@@ -429,7 +429,7 @@ fn sections(r: &Report) -> Vec<Section> {
         StoppedEarly::Unknown(why) => format!("Share stopped early: {why}."),
     });
     if !r.time.compute.is_empty() {
-        s.para("Compute per phase (updates: the step a pruned trial reached, the curve length of the others):");
+        s.para("Compute per phase (updates: the step a pruned trial reached; for the others the last step they reported, else their curve length):");
         let mut t = Table::new(&["phase", "trials", "state", "updates", "trial time"]);
         for c in &r.time.compute {
             t.row(vec![

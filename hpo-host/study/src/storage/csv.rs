@@ -4,12 +4,13 @@
 use super::TrialRecord;
 use crate::space::SearchSpace;
 
-/// Writes trials as CSV: one row per trial, one column per parameter.
+/// Writes trials as CSV: one row per trial, one column per parameter; `pruned_step` is empty
+/// for trials that were not pruned.
 pub fn write_csv<W: std::io::Write>(out: &mut W, space: &SearchSpace, trials: &[TrialRecord]) -> std::io::Result<()> {
     let names: Vec<&str> = space.parameters().iter().map(|p| p.name.as_str()).collect();
     writeln!(
         out,
-        "number,phase,state,value,{},seed,attempts,started_at,finished_at,duration_s,curve_len,error",
+        "number,phase,state,value,{},seed,attempts,started_at,finished_at,duration_s,curve_len,pruned_step,error",
         names.join(",")
     )?;
     for t in trials {
@@ -22,7 +23,7 @@ pub fn write_csv<W: std::io::Write>(out: &mut W, space: &SearchSpace, trials: &[
         let error = t.error.as_deref().unwrap_or("").replace('"', "\"\"");
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            "{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
             t.number,
             t.phase.as_str(),
             t.state.as_str(),
@@ -34,6 +35,7 @@ pub fn write_csv<W: std::io::Write>(out: &mut W, space: &SearchSpace, trials: &[
             opt(t.finished_at),
             opt(duration),
             t.curve.len(),
+            t.pruned_step.map(|s| s.to_string()).unwrap_or_default(),
             error
         )?;
     }

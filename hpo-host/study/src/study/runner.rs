@@ -533,6 +533,12 @@ mod tests {
         other.seed = 4;
         let other = other.check().expect("valid");
         assert!(matches!(prepare(&mut store, &other, &path), Err(StudyError::Mismatch { what: "seed", .. })));
+        // Resuming under another pruner is refused; `none` written out is the study without one.
+        let asha = format!("{FILE}\n[pruner]\nkind = \"asha\"\n");
+        let asha = StudySpec::from_toml(&asha).expect("parses").check().expect("valid");
+        assert!(matches!(prepare(&mut store, &asha, &path), Err(StudyError::Mismatch { what: "pruner", .. })));
+        let none = StudySpec::from_toml(&format!("{FILE}\n[pruner]\nkind = \"none\"\n")).expect("parses");
+        prepare(&mut store, &none.check().expect("valid"), &path).expect("none is no pruner");
         // The design is the maximin LHS of the study seed: stratified per dimension.
         for j in 0..2 {
             let mut bins: Vec<usize> = first.iter().map(|t| (t.unit[j] * plan.initial as f64) as usize).collect();

@@ -383,7 +383,11 @@ high = 1.0
 
     #[test]
     fn the_example_study_files_check() {
-        for text in [include_str!("../../../studies/branin.toml"), include_str!("../../../studies/command.toml")] {
+        for text in [
+            include_str!("../../../studies/branin.toml"),
+            include_str!("../../../studies/command.toml"),
+            include_str!("../../../studies/pruning.toml"),
+        ] {
             let plan = StudySpec::from_toml(text).expect("parses").check().expect("valid");
             assert!(plan.total > plan.initial);
         }
