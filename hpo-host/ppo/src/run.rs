@@ -184,6 +184,19 @@ pub fn train_to_dir_with(
     resume: bool,
     rollout: &mut dyn Rollout,
 ) -> Result<TrainReport, RunError> {
+    train_to_dir_reporting(cfg, dir, quiet, resume, rollout, |_| {})
+}
+
+/// [`train_to_dir_with`], calling `on_update` with each update's metrics once they are logged
+/// (a study trial prints its intermediate objective there, issue #51).
+pub fn train_to_dir_reporting(
+    cfg: &TrainConfig,
+    dir: &Path,
+    quiet: bool,
+    resume: bool,
+    rollout: &mut dyn Rollout,
+    mut on_update: impl FnMut(&UpdateMetrics),
+) -> Result<TrainReport, RunError> {
     std::fs::create_dir_all(dir).map_err(|source| RunError::Io { path: dir.to_owned(), source })?;
     let files = RunFiles::in_dir(dir);
     let checkpoint = if resume { read_checkpoint(dir, cfg)? } else { None };
@@ -230,6 +243,7 @@ pub fn train_to_dir_with(
         if let Err(e) = saved {
             side_error.get_or_insert(e);
         }
+        on_update(m);
     })?;
     bar.finish();
     if let Some(e) = side_error {

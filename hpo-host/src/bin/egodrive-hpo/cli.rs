@@ -127,6 +127,21 @@ struct StudyArgs {
     /// With a shared store: create (or check) the study and exit; workers run it.
     #[arg(long)]
     create_only: bool,
+    /// Replace the study's `[pruner]` (docs/pruning.md): none, median or asha; a preset's own
+    /// ASHA settings for a preset (quick: rungs at 3 and 9 of its 15 updates), else the defaults,
+    /// changed by --eta, --min-resource and --max-resource. The default storage file is then
+    /// `<name>-<pruner>.sqlite` (with --seed N: `<name>-<pruner>-seed<N>.sqlite`).
+    #[arg(long, value_enum)]
+    pruner: Option<PrunerArg>,
+    /// With --pruner asha: the reduction factor η.
+    #[arg(long, requires = "pruner")]
+    eta: Option<u64>,
+    /// With --pruner asha: the first rung's step.
+    #[arg(long, requires = "pruner")]
+    min_resource: Option<u64>,
+    /// With --pruner asha: no rung at or past this step.
+    #[arg(long, requires = "pruner")]
+    max_resource: Option<u64>,
     #[command(flatten)]
     worker: crate::cluster::WorkerFlags,
     /// No progress bar.
@@ -139,6 +154,17 @@ struct StudyArgs {
     /// Do not write the report when the study finishes.
     #[arg(long, conflicts_with = "report")]
     no_report: bool,
+}
+
+/// The pruner named on the command line.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrunerArg {
+    /// No pruning.
+    None,
+    /// The median of complete trials at the same step.
+    Median,
+    /// Asynchronous successive halving.
+    Asha,
 }
 
 #[derive(Args)]
@@ -192,6 +218,46 @@ enum BenchCmd {
     Ppo(crate::policy::BenchPpoArgs),
     /// How much of each plan PPO explores with at the start of a run the safety cage keeps.
     Exploration(crate::policy::BenchExplorationArgs),
+    /// ASHA against no pruning at the same budget of total updates, on synthetic learning
+    /// curves with known final values (JSON on stdout; docs/pruning.md).
+    Pruning(PruningArgs),
+}
+
+#[derive(Args)]
+struct PruningArgs {
+    /// Seeded runs per arm.
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    seed_offset: u64,
+    /// Trial slots of the simulated study.
+    #[arg(long, default_value_t = 4)]
+    workers: usize,
+    /// Updates of a full trial.
+    #[arg(long, default_value_t = 100)]
+    max_updates: u64,
+    /// The budget in full trials (total updates = this × --max-updates).
+    #[arg(long, default_value_t = 30)]
+    budget_trials: usize,
+    /// Initial-design trials.
+    #[arg(long, default_value_t = 12)]
+    initial: usize,
+    /// Noise sd per update.
+    #[arg(long, default_value_t = 0.1)]
+    noise_sd: f64,
+    /// ASHA's reduction factor η.
+    #[arg(long, default_value_t = 3)]
+    eta: u64,
+    /// ASHA's first rung, updates.
+    #[arg(long, default_value_t = 10)]
+    min_resource: u64,
+    /// Runs at once (threads).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Optimiser settings as a study's `[optimizer]` table (TOML).
+    #[arg(long)]
+    optimizer: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -348,6 +414,7 @@ pub fn run() -> Result<ExitCode> {
         Cmd::Bench(BenchCmd::Claims(a)) => crate::cluster::bench_claims(a),
         Cmd::Bench(BenchCmd::Ppo(a)) => crate::policy::bench_ppo(a),
         Cmd::Bench(BenchCmd::Exploration(a)) => crate::policy::bench_exploration(a),
+        Cmd::Bench(BenchCmd::Pruning(a)) => bench_pruning(a),
         Cmd::Worker(a) => crate::cluster::worker(a),
         Cmd::Study(a) => study(a),
         Cmd::Trials(a) => trials(a),
@@ -373,12 +440,21 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
     if let Some(seed) = a.seed {
         spec.seed = seed;
     }
+    if let Some(kind) = a.pruner {
+        spec.pruner = crate::presets::pruner(kind, a.preset, a.eta, a.min_resource, a.max_resource);
+    }
     check_trainer_objective(&spec)?;
     let plan = spec.check()?;
-    // Each --seed gets its own default file: one study file holds one seed.
+    // Each --seed and --pruner gets its own default file: one study file holds one study.
+    let pruner_part = match a.pruner {
+        Some(PrunerArg::None) => "-none",
+        Some(PrunerArg::Median) => "-median",
+        Some(PrunerArg::Asha) => "-asha",
+        None => "",
+    };
     let default_file = match a.seed {
-        Some(seed) => format!("{}-seed{seed}.sqlite", plan.name),
-        None => format!("{}.sqlite", plan.name),
+        Some(seed) => format!("{}{pruner_part}-seed{seed}.sqlite", plan.name),
+        None => format!("{}{pruner_part}.sqlite", plan.name),
     };
     let url =
         StorageUrl::from_arg_or_env(a.storage.as_deref()).unwrap_or_else(|| StorageUrl::Sqlite(dir.join(default_file)));
@@ -405,15 +481,25 @@ fn study(a: StudyArgs) -> Result<ExitCode> {
     let last = study::run(&mut store, &plan, &path, &exe, |p| {
         bar.set_position(p.finished as u64);
         let best = p.best.map(|b| format!("{b:.6}")).unwrap_or_else(|| "-".into());
-        bar.set_message(format!("{} running, {} failed, best {best}, phase {:?}", p.running, p.failed, p.phase));
+        bar.set_message(format!(
+            "{} running, {} failed, {} pruned, best {best}, phase {:?}",
+            p.running, p.failed, p.pruned, p.phase
+        ));
     })?;
     bar.finish_and_clear();
     let best = last.best.map(|b| b.to_string()).unwrap_or_else(|| "none".into());
+    let last_reported = egodrive_study::report::last_reported_steps(&store)?;
+    let spent: u64 = store
+        .trials()?
+        .iter()
+        .map(|t| egodrive_study::report::updates_spent(t, last_reported.get(&t.number).copied()))
+        .sum();
     println!(
-        "study {} finished: {} trials ({} failed), best {best}; storage {}",
+        "study {} finished: {} trials ({} failed, {} pruned), best {best}, {spent} updates; storage {}",
         plan.name,
         last.finished,
         last.failed,
+        last.pruned,
         path.display()
     );
     if !a.no_report {
@@ -584,6 +670,31 @@ fn bench_suite(a: SuiteArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn bench_pruning(a: PruningArgs) -> Result<ExitCode> {
+    let config = optimizer_config(StrategyArg::KrigingBeliever, 512, a.optimizer.as_deref())?;
+    let settings = bench::pruning::PruningBenchSettings {
+        seeds: a.seeds,
+        seed_offset: a.seed_offset,
+        workers: a.workers,
+        max_updates: a.max_updates,
+        budget_trials: a.budget_trials,
+        initial: a.initial,
+        noise_sd: a.noise_sd,
+        eta: a.eta,
+        min_resource: a.min_resource,
+    };
+    let bar = indicatif::ProgressBar::new(3 * a.seeds);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}")?);
+    let report = bench::pruning::run_pruning_bench(&settings, &config, a.jobs, |arm, seed, regret| {
+        bar.inc(1);
+        bar.set_message(format!("{arm} seed {seed}: regret {regret:.4}"));
+    })?;
+    bar.finish_and_clear();
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;
+    Ok(ExitCode::SUCCESS)
+}
+
 fn bench_timing(a: TimingArgs) -> Result<ExitCode> {
     let config = optimizer_config(a.strategy, 512, a.optimizer.as_deref())?;
     let report = bench::run_timing(a.function, &config, a.fit_points, a.propose_points, a.q, a.seed)?;
@@ -635,14 +746,39 @@ fn train(a: TrainArgs) -> Result<ExitCode> {
         }
     }
     cfg.check()?;
+    // A trial reports its objective so far after every update (the trial protocol's intermediate
+    // results, issue #51): the best objective up to that update, which is what it would report
+    // if it stopped there.
+    let mut best_so_far = f64::NEG_INFINITY;
+    let trial = a.trial;
+    let report_update = move |m: &egodrive_ppo::UpdateMetrics| {
+        if !trial {
+            return;
+        }
+        if m.objective.is_finite() && f64::from(m.objective) > best_so_far {
+            best_so_far = f64::from(m.objective);
+        }
+        if best_so_far.is_finite() {
+            let line = egodrive_study::objective::Intermediate { step: m.update as u64 + 1, value: best_so_far };
+            if let Ok(text) = serde_json::to_string(&line) {
+                let mut out = std::io::stdout().lock();
+                // A closed stdout ends the trial at its result line, not here.
+                let _ = writeln!(out, "{text}").and_then(|()| out.flush());
+            }
+        }
+    };
+    let quiet = a.quiet || a.trial;
     let report = match a.transport {
-        Transport::InProcess => egodrive_ppo::run::train_to_dir(&cfg, &out, a.quiet || a.trial, a.resume)?,
+        Transport::InProcess => {
+            let mut rollout = egodrive_ppo::InProcess::new(cfg.sim.clone())?;
+            egodrive_ppo::run::train_to_dir_reporting(&cfg, &out, quiet, a.resume, &mut rollout, report_update)?
+        }
         Transport::Ipc => {
             let mut opts = egodrive_ppo::ipc::IpcOptions::new(a.domain.parse()?);
             opts.spawn = !a.attach;
             let settings = cfg.runtime_settings();
             let mut rollout = egodrive_ppo::ipc::IpcRollout::new(&cfg.sim, settings, &opts)?;
-            egodrive_ppo::run::train_to_dir_with(&cfg, &out, a.quiet || a.trial, a.resume, &mut rollout)?
+            egodrive_ppo::run::train_to_dir_reporting(&cfg, &out, quiet, a.resume, &mut rollout, report_update)?
         }
     };
     if a.trial {

@@ -113,13 +113,17 @@ pub fn run_worker(
     bar.finish_and_clear();
     let best = summary.progress.as_ref().and_then(|p| p.best).map(|b| b.to_string()).unwrap_or_else(|| "none".into());
     println!(
-        "worker {} done: {} completed, {} failed, {} lost lease(s){}; study {name} best {best}; storage {url}",
+        "worker {} done: {} completed, {} failed, {} pruned, {} lost lease(s){}; study {name} best {best}; storage {url}",
         s.worker_id,
         summary.completed,
         summary.failed,
+        summary.pruned,
         summary.lost,
         if summary.coordinated {
-            format!("; coordinated: {} proposed, {} reclaimed", summary.proposed, summary.reclaimed)
+            format!(
+                "; coordinated: {} proposed, {} reclaimed, {} rung decisions",
+                summary.proposed, summary.reclaimed, summary.rung_decisions
+            )
         } else {
             String::new()
         }

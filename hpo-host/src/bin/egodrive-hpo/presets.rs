@@ -6,6 +6,9 @@ use anyhow::{Result, anyhow};
 use egodrive_ppo::Preset;
 use egodrive_study::engine::{Direction, OptimizerSettings};
 use egodrive_study::objective::ObjectiveSpec;
+use egodrive_study::pruner::{PrunedSurrogate, PrunerSpec};
+
+use crate::cli::PrunerArg;
 use egodrive_study::space::SearchSpaceSpec;
 use egodrive_study::study::{BudgetSpec, Schedule, StudySpec};
 
@@ -39,6 +42,7 @@ impl StudyPreset {
                 },
                 optimizer: OptimizerSettings::default(),
                 space: Some(SearchSpaceSpec::paper()),
+                pruner: PrunerSpec::None,
             },
             StudyPreset::Paper => StudySpec {
                 name: "paper".into(),
@@ -56,7 +60,41 @@ impl StudyPreset {
                 },
                 optimizer: OptimizerSettings::default(),
                 space: Some(SearchSpaceSpec::paper()),
+                pruner: PrunerSpec::None,
             },
+        }
+    }
+}
+
+/// The `[pruner]` that `study --pruner KIND` sets: for a preset's ASHA, rungs from a fifth of
+/// its trials' updates on, η = 3, no rung at their budget (quick: 3 and 9 of 15 updates); else
+/// the defaults; `eta`, `min_resource` and `max_resource` replace what they name.
+pub fn pruner(
+    kind: PrunerArg,
+    preset: Option<StudyPreset>,
+    eta: Option<u64>,
+    min_resource: Option<u64>,
+    max_resource: Option<u64>,
+) -> PrunerSpec {
+    match kind {
+        PrunerArg::None => PrunerSpec::None,
+        PrunerArg::Median => {
+            PrunerSpec::Median { startup_trials: 5, warmup_steps: 1, surrogate: PrunedSurrogate::Extrapolate }
+        }
+        PrunerArg::Asha => {
+            let budget = preset.map(|p| {
+                let training = match p {
+                    StudyPreset::Quick => Preset::QuickTrial,
+                    StudyPreset::Paper => Preset::Paper,
+                };
+                egodrive_ppo::TrainConfig::preset(training).ppo.max_updates as u64
+            });
+            PrunerSpec::Asha {
+                eta: eta.unwrap_or(3),
+                min_resource: min_resource.or(budget.map(|b| (b / 5).max(1))).unwrap_or(1),
+                max_resource: max_resource.or(budget),
+                surrogate: PrunedSurrogate::Extrapolate,
+            }
         }
     }
 }
