@@ -373,3 +373,48 @@ fn a_postgres_worker_killed_mid_rung_loses_nothing() {
     assert_eq!(evals.get(&number), Some(&2), "{evals:?}");
     assert!(evals.iter().filter(|(n, _)| **n != number).all(|(_, &c)| c == 1), "{evals:?}");
 }
+
+/// The PPO objective reports as it goes: `train --trial` prints one intermediate line per update
+/// (from the first update with a finished episode on), its best objective so far, and the last
+/// of them is the final value it reports.
+#[test]
+fn a_ppo_trial_prints_its_best_objective_so_far_after_every_update() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        "seed = 11\n[ppo]\nbatch_size = 32\nbuffer_size = 96\ntime_horizon = 16\nmax_updates = 4\npatience = 100\n\
+         [network]\ndownsample = 4\nconv1_channels = 4\nconv2_channels = 8\nactor_hidden = [16, 16]\ncritic_hidden = [16, 16]\n\
+         [sim]\nagents = 2\nmax_episode_steps = 30\n",
+    )
+    .expect("writes the training config");
+    let mut child = Command::new(BIN)
+        .args(["train", "--trial", "--quiet", "--config"])
+        .arg(&config)
+        .current_dir(dir.path())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts the trainer");
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(br#"{"trial": 1, "seed": 3, "params": {}}"#)
+        .expect("writes the trial");
+    let out = child.wait_with_output().expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8(out.stdout).expect("utf-8");
+    let reports: Vec<egodrive_study::objective::Intermediate> =
+        stdout.lines().filter_map(egodrive_study::objective::parse_intermediate).collect();
+    let result = egodrive_study::objective::parse_output(&stdout).expect("a result line");
+    assert!(!reports.is_empty(), "no intermediate line: {stdout}");
+    let steps: Vec<u64> = reports.iter().map(|r| r.step).collect();
+    let first = steps[0];
+    assert_eq!(steps, (first..=4).collect::<Vec<u64>>(), "one line per update: {stdout}");
+    assert!(reports.windows(2).all(|w| w[1].value >= w[0].value), "not a best so far: {reports:?}");
+    assert_eq!(reports.last().map(|r| r.value), Some(result.value), "{stdout}");
+    assert_eq!(result.max_updates, Some(4));
+}
