@@ -54,6 +54,12 @@ pub enum StudyError {
         /// Cause.
         source: TellError,
     },
+    /// A pruned trial's stand-in value was refused by the engine.
+    #[error("giving the GP pruned trials' stand-in values")]
+    StandIns {
+        /// Cause.
+        source: TellError,
+    },
 }
 
 /// A snapshot for the progress display.
@@ -473,7 +479,7 @@ pub fn set_provisional(
         .into_iter()
         .filter_map(|(n, v)| units.get(&n).map(|u| ((*u).clone(), v)))
         .collect();
-    optimizer.set_provisional(provisional).map_err(|source| StudyError::Replay { number: 0, source })
+    optimizer.set_provisional(provisional).map_err(|source| StudyError::StandIns { source })
 }
 
 /// Tells the optimiser the finished trials from `next` on, in trial-number order, stopping at
