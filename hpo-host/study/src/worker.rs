@@ -33,12 +33,13 @@
 
 use crate::engine::{Direction, Optimizer};
 use crate::objective::{CommandObjective, RunningTrial, STOP_GRACE};
+use crate::pruner::PruneState;
 use crate::storage::{
     FitRecord, Phase, StoreError, StudyStore, TrialOutcome, TrialRecord, TrialState, WorkerInfo, unix_now,
 };
 use crate::study::{
     STREAM_ASK, Schedule, StudyError, StudyPlan, StudyProgress, StudySpec, StudySpecError, create_or_check,
-    derive_seed, ego_trials, load_prune_state, set_provisional, trial_input,
+    derive_seed, ego_trials, set_provisional, trial_input,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -160,14 +161,35 @@ pub struct WorkerSummary {
 struct Coordinator {
     optimizer: Optimizer,
     told: BTreeSet<u64>,
+    /// The pruner's view: intermediate results read so far, and the rung decisions.
+    prune: PruneState,
+    /// The newest `at` among the intermediate results read (the store's clock).
+    prune_seen: f64,
 }
+
+/// How far back (seconds of the store's clock) a coordinator rereads intermediate results: a
+/// row stamped just before the last read but committed after it is still read.
+const INTERMEDIATE_OVERLAP_S: f64 = 10.0;
 
 impl Coordinator {
     fn new(plan: &StudyPlan) -> Self {
         Coordinator {
             optimizer: Optimizer::new(plan.space.clone(), plan.optimizer, plan.direction),
             told: BTreeSet::new(),
+            prune: PruneState::default(),
+            prune_seen: f64::NEG_INFINITY,
         }
+    }
+
+    /// Brings the pruner's view up to date: the intermediate results stored since the last read
+    /// (with an overlap; rereading a row changes nothing) and every rung decision.
+    fn refresh_prune_state<S: StudyStore + ?Sized>(&mut self, store: &S) -> Result<(), StoreError> {
+        for r in store.intermediate_since(self.prune_seen - INTERMEDIATE_OVERLAP_S)? {
+            self.prune.report(r.trial, r.step, r.value);
+            self.prune_seen = self.prune_seen.max(r.at);
+        }
+        self.prune.decided = store.rungs()?.iter().map(|d| (d.trial, d.rung)).collect();
+        Ok(())
     }
 
     fn tell_finished(&mut self, trials: &[TrialRecord]) -> Result<(), StudyError> {
@@ -214,7 +236,8 @@ impl Coordinator {
         }
         self.tell_finished(trials)?;
         if plan.pruner.is_active() {
-            set_provisional(&mut self.optimizer, plan, trials, &load_prune_state(store)?)?;
+            self.refresh_prune_state(store)?;
+            set_provisional(&mut self.optimizer, plan, trials, &self.prune)?;
         }
         let pending: Vec<Vec<f64>> = running.iter().map(|t| t.unit.clone()).collect();
         let batch = store.fits()?.last().map(|f| f.ask_batch + 1).unwrap_or(1);
@@ -445,8 +468,8 @@ fn worker_loop<S: StudyStore>(
             // Rung decisions on every running trial, whichever worker runs it: one coordinator at
             // a time, each (trial, rung) once (the store refuses a second decision).
             if plan.pruner.is_active() {
-                let prune = load_prune_state(store)?;
-                let decisions = plan.pruner.decide(&trials, &prune, plan.direction, unix_now());
+                c.refresh_prune_state(store)?;
+                let decisions = plan.pruner.decide(&trials, &c.prune, plan.direction, unix_now());
                 for d in &decisions {
                     if store.record_rung(d)? {
                         summary.rung_decisions += 1;

@@ -167,6 +167,11 @@ pub fn keeps_intermediate_results_and_decides_each_rung_once<S: StudyStore>(stor
     let got: Vec<(u64, u64, f64)> =
         store.intermediate().expect("reads").iter().map(|i| (i.trial, i.step, i.value)).collect();
     assert_eq!(got, vec![(1, 1, 0.5), (1, 2, 0.8), (1, 3, 0.9), (2, 1, 0.1)]);
+    let last = store.intermediate().expect("reads").iter().map(|i| i.at).fold(f64::NEG_INFINITY, f64::max);
+    assert!(store.intermediate_since(last).expect("reads").iter().all(|i| i.at >= last));
+    assert!(!store.intermediate_since(last).expect("reads").is_empty());
+    assert!(store.intermediate_since(last + 3600.0).expect("reads").is_empty());
+    assert_eq!(store.intermediate_since(f64::NEG_INFINITY).expect("reads").len(), 4);
     assert!(store.record_rung(&decision(1, 0, 1, 0.5, true)).expect("records"));
     assert!(!store.record_rung(&decision(1, 0, 1, 0.5, false)).expect("records"), "rung 0 decided twice");
     assert!(store.record_rung(&decision(2, 0, 1, 0.1, false)).expect("records"));

@@ -129,6 +129,9 @@ pub trait StudyStore {
     ) -> Result<bool, StoreError>;
     /// Every stored intermediate result, by trial, then step.
     fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError>;
+    /// The intermediate results stored (or replaced) at or after `at` (the store's clock), by
+    /// trial, then step: what a coordinator reads each loop instead of every row.
+    fn intermediate_since(&self, at: f64) -> Result<Vec<IntermediateRecord>, StoreError>;
     /// Records `decision` unless (trial, rung) was already decided. A prune also marks the trial
     /// pruned, in the same transaction: its stored intermediate values become its curve, with
     /// the decision's step and value; only if the trial still runs (else nothing is recorded).
@@ -203,6 +206,9 @@ impl<S: StudyStore + ?Sized> StudyStore for Box<S> {
     }
     fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
         (**self).intermediate()
+    }
+    fn intermediate_since(&self, at: f64) -> Result<Vec<IntermediateRecord>, StoreError> {
+        (**self).intermediate_since(at)
     }
     fn record_rung(&mut self, decision: &RungDecision) -> Result<bool, StoreError> {
         (**self).record_rung(decision)

@@ -520,10 +520,14 @@ impl StudyStore for PostgresStore {
     }
 
     fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
+        self.intermediate_since(f64::NEG_INFINITY)
+    }
+
+    fn intermediate_since(&self, at: f64) -> Result<Vec<IntermediateRecord>, StoreError> {
         let rows = self
             .client
             .borrow_mut()
-            .query("SELECT trial, step, value, at FROM intermediate ORDER BY trial, step", &[])?;
+            .query("SELECT trial, step, value, at FROM intermediate WHERE at >= $1 ORDER BY trial, step", &[&at])?;
         rows.iter()
             .map(|r| -> Result<IntermediateRecord, StoreError> {
                 Ok(IntermediateRecord {

@@ -428,8 +428,13 @@ impl StudyStore for SqliteStore {
     }
 
     fn intermediate(&self) -> Result<Vec<IntermediateRecord>, StoreError> {
-        let mut stmt = self.conn.prepare("SELECT trial, step, value, at FROM intermediate ORDER BY trial, step")?;
-        let rows = stmt.query_map([], |r| {
+        self.intermediate_since(f64::NEG_INFINITY)
+    }
+
+    fn intermediate_since(&self, at: f64) -> Result<Vec<IntermediateRecord>, StoreError> {
+        let mut stmt =
+            self.conn.prepare("SELECT trial, step, value, at FROM intermediate WHERE at >= ?1 ORDER BY trial, step")?;
+        let rows = stmt.query_map([at], |r| {
             Ok(IntermediateRecord {
                 trial: r.get::<_, i64>(0)? as u64,
                 step: r.get::<_, i64>(1)? as u64,
