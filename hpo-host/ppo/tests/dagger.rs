@@ -24,7 +24,7 @@ fn tiny_dagger() -> TrainConfig {
     cfg.network.plans = 3;
     // The expert labels ego-frame knots; the fit's own log σ is kept, as the quick preset's.
     cfg.sim.trajectory = egodrive_shared::TrajectoryConfig::ego_frame();
-    (cfg.ppo.lateral_noise_growth, cfg.ppo.initial_speed_log_std) = (0.0, None);
+    (cfg.ppo.lateral_noise_growth, cfg.ppo.initial_log_std, cfg.ppo.initial_speed_log_std) = (0.0, None, None);
     cfg.dagger =
         Some(DaggerConfig { iterations: 1, decisions: 600, passes: 4, averaged_passes: 2, ..DaggerConfig::default() });
     cfg

@@ -16,5 +16,7 @@ pub fn tiny_run(updates: usize) -> TrainConfig {
     cfg.ppo.max_updates = updates;
     // The image alone, as the tests that use it were written for.
     cfg.network.ego_inputs = 0;
+    // The network's own log σ (an init policy's is kept), not the preset's starting one.
+    cfg.ppo.initial_log_std = None;
     cfg
 }
