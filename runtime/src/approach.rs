@@ -190,10 +190,10 @@ pub fn arc_offsets(kappa: f32, along: &[f32; KNOTS]) -> [f32; KNOTS] {
     })
 }
 
-/// Speed below which a car steers by arcs ([`arc_toward`]) before the approach's splines, m/s.
+/// Speed below which a car steers by arcs ([`arc_curvature`]) before the approach's splines, m/s.
 pub const ARC_SPEED: f32 = 3.0;
 
-/// Distance over which [`arc_toward`] turns a slow car's heading, m.
+/// Distance over which [`arc_curvature`] turns a slow car's heading, m.
 pub const ARC_LENGTH: f32 = 8.0;
 
 #[cfg(test)]
