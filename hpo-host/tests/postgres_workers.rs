@@ -6,18 +6,19 @@
 //! an evaluation log, so the tests can count how many times each trial really ran.
 #![cfg(unix)]
 
+#[path = "support/children.rs"]
+mod children;
 #[path = "../study/tests/support/pg_server.rs"]
 mod pg_server;
 
+use children::{BIN, egodrive, evaluations, sigkill, wait_for};
 use egodrive_study::storage::postgres::PostgresStore;
 use egodrive_study::storage::{Phase, SqliteStore, StudyStore, TrialRecord, TrialState};
 use pg_server::PgServer;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_egodrive-hpo");
 const WATCHDOG: Duration = Duration::from_secs(150);
 
 /// A study file for `name`: Branin through the logging wrapper, `delay_ms` per evaluation.
@@ -59,22 +60,6 @@ high = 15.0
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, body).expect("writes the study file");
     path
-}
-
-fn evaluations(dir: &Path) -> BTreeMap<u64, usize> {
-    let text = std::fs::read_to_string(dir.join("evaluations.log")).unwrap_or_default();
-    let mut counts = BTreeMap::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        *counts.entry(line.trim().parse::<u64>().expect("a trial number")).or_insert(0) += 1;
-    }
-    counts
-}
-
-fn egodrive(pg: &PgServer) -> Command {
-    let mut c = Command::new(BIN);
-    // Credentials from the environment, never on the command line or in the URL.
-    c.env("PGPASSWORD", &pg.password).env("RUST_LOG", "info").env_remove("EGODRIVE_STORAGE");
-    c
 }
 
 fn create(pg: &PgServer, config: &Path) {
@@ -121,21 +106,6 @@ fn wait_all(children: &mut [(String, Child)]) -> Vec<(String, std::process::Exit
         }
     }
     out
-}
-
-fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
-    let t = Instant::now();
-    while !cond() {
-        assert!(t.elapsed() < WATCHDOG, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(25));
-    }
-}
-
-fn sigkill(child: &mut Child) {
-    // SAFETY: kill(2) on the pid of a child we spawned and have not reaped.
-    let rc = unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    assert_eq!(rc, 0, "kill failed");
-    let _ = child.wait();
 }
 
 /// Every trial is done (complete), failed with a reason, and none started past the cap.
@@ -257,7 +227,7 @@ fn a_killed_workers_trial_is_reclaimed_after_its_lease_and_finished_by_another()
     // The victim: a worker that is not the coordinator, while its trial's objective runs (a
     // claimed trial whose child has not started yet would not show the child dying with it).
     let mut victim: Option<(usize, u64)> = None;
-    wait_for("a non-coordinator worker running a trial", || {
+    wait_for("a non-coordinator worker running a trial", WATCHDOG, || {
         let Some(coord) = s.coordinator().expect("reads") else { return false };
         let trials = s.trials().expect("reads");
         let started = evaluations(dir.path());
@@ -318,7 +288,7 @@ fn a_killed_coordinator_is_replaced_and_the_study_finishes() {
         })
         .collect();
     let s = store(&pg, "takeover");
-    wait_for("the EGO phase", || s.trials().expect("reads").iter().any(|t| t.phase == Phase::Ego));
+    wait_for("the EGO phase", WATCHDOG, || s.trials().expect("reads").iter().any(|t| t.phase == Phase::Ego));
     let first = s.coordinator().expect("reads").expect("a coordinator").worker_id;
     let created_before = s.trials().expect("reads").len();
     assert!(created_before < total, "the budget was proposed before the kill");

@@ -10,18 +10,19 @@
 //! child) and writes that pid down, to show a pruned trial leaves no orphan.
 #![cfg(unix)]
 
+#[path = "support/children.rs"]
+mod children;
 #[path = "../study/tests/support/pg_server.rs"]
 mod pg_server;
 
+use children::{BIN, egodrive, evaluations, sigkill, wait_for};
 use egodrive_study::storage::postgres::PostgresStore;
 use egodrive_study::storage::{RungDecision, SqliteStore, StudyStore, TrialRecord, TrialState};
 use pg_server::PgServer;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_egodrive-hpo");
 /// Watchdog: no study here may take longer.
 const WATCHDOG: Duration = Duration::from_secs(240);
 /// Steps of a full trial.
@@ -77,15 +78,6 @@ high = 1.0
     path
 }
 
-fn evaluations(dir: &Path) -> BTreeMap<u64, usize> {
-    let text = std::fs::read_to_string(dir.join("evaluations.log")).unwrap_or_default();
-    let mut counts = BTreeMap::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        *counts.entry(line.trim().parse::<u64>().expect("a trial number")).or_insert(0) += 1;
-    }
-    counts
-}
-
 fn start_study(config: &Path, db: &Path) -> Child {
     Command::new(BIN)
         .args(["study", "--quiet", "--no-report", "--config"])
@@ -111,21 +103,6 @@ fn wait_with_watchdog(mut child: Child) -> std::process::Output {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-}
-
-fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
-    let t = Instant::now();
-    while !cond() {
-        assert!(t.elapsed() < WATCHDOG, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn sigkill(child: &mut Child) {
-    // SAFETY: kill(2) on the pid of a child we spawned and have not reaped.
-    let rc = unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    assert_eq!(rc, 0, "kill failed");
-    let _ = child.wait();
 }
 
 /// Whether process `pid` is gone (or a zombie waiting to be reaped by init).
@@ -191,7 +168,7 @@ fn a_pruned_trial_is_stopped_without_orphans_and_its_slot_is_reused() {
             .trim()
             .parse()
             .expect("a pid");
-        wait_for(&format!("trial {}'s background child {pid} to go", t.number), || gone(pid));
+        wait_for(&format!("trial {}'s background child {pid} to go", t.number), WATCHDOG, || gone(pid));
     }
     // Slot reuse: after some prune, the next trial started while a trial that was running at
     // the prune still ran.
@@ -223,7 +200,7 @@ fn a_sigkilled_study_resumes_with_its_rungs_and_prunes_no_trial_twice() {
     let config = study_file(dir.path(), "resume", 12, 8, 120, false);
     let db = dir.path().join("resume.sqlite");
     let mut child = start_study(&config, &db);
-    wait_for("a prune, a promotion and a running trial with results", || {
+    wait_for("a prune, a promotion and a running trial with results", WATCHDOG, || {
         if !db.exists() {
             return false;
         }
@@ -268,12 +245,6 @@ fn a_sigkilled_study_resumes_with_its_rungs_and_prunes_no_trial_twice() {
     }
 }
 
-fn egodrive(pg: &PgServer) -> Command {
-    let mut c = Command::new(BIN);
-    c.env("PGPASSWORD", &pg.password).env("RUST_LOG", "info").env_remove("EGODRIVE_STORAGE");
-    c
-}
-
 fn pg_store(pg: &PgServer, study: &str) -> PostgresStore {
     let url = pg.url.replace("egodrive@", &format!("egodrive:{}@", pg.password));
     PostgresStore::open(&url, study).expect("opens the study")
@@ -316,7 +287,7 @@ fn a_postgres_worker_killed_mid_rung_loses_nothing() {
     // The victim: a worker that does not coordinate, running a trial promoted at rung 0 whose
     // results past the rung are stored.
     let mut victim: Option<(usize, u64)> = None;
-    wait_for("a non-coordinator's trial past its first rung", || {
+    wait_for("a non-coordinator's trial past its first rung", WATCHDOG, || {
         let Some(coord) = s.coordinator().expect("reads") else { return false };
         let trials = s.trials().expect("reads");
         let rungs = s.rungs().expect("reads");
